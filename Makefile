@@ -1,0 +1,55 @@
+# multiscale: FEM x DEM biaxial simulations.  `make demo` sets everything up and
+# runs a small case; `make test` runs the test suite.
+SHELL := /bin/bash
+PY := .venv/bin/python
+APT_PKGS := yade python3-dolfinx python3-petsc4py python3-mpi4py python3-h5py python3-venv \
+            python3-pip python3-setuptools python3-numpy python3-scipy python3-matplotlib python3-pytest
+SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
+SEED ?= 1
+WORKERS ?= 0
+
+.PHONY: setup test demo rve rve-biaxial bench-rve biaxial-smooth biaxial-rough paper figures test-debian13 clean
+
+setup: .venv/.installed
+
+.venv/.installed: pyproject.toml
+	@if ! dpkg -s $(APT_PKGS) >/dev/null 2>&1; then \
+	  echo "installing Debian packages: $(APT_PKGS)"; \
+	  $(SUDO) apt-get update -qq && DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -qq $(APT_PKGS); \
+	fi
+	[ -x $(PY) ] || /usr/bin/python3 -m venv --system-site-packages .venv
+	$(PY) -m pip install -q --no-build-isolation --no-deps -e '.[test]'
+	$(PY) -c "import dolfinx, yade_scripts.dem as d; print('dolfinx', dolfinx.__version__, '| YADE', d.YADE_VERSION)"
+	touch $@
+
+test: setup
+	$(PY) -m pytest -q
+
+# RVE packings: rve/rve_N.yade.bin holds N disks (seeded; metadata beside it in .json)
+rve/rve_%.yade.bin: | setup
+	$(PY) -m yade_scripts.prepare_rve --particles $* --seed $(SEED) --out $@
+
+rve: rve/rve_400.yade.bin
+
+rve-biaxial: rve/rve_400.yade.bin
+	$(PY) -m yade_scripts.element_test --packing $< --out runs/rve-biaxial
+
+demo: rve/rve_100.yade.bin
+	$(PY) -m multiscale run cases/demo.toml --out runs/demo
+
+biaxial-smooth: rve/rve_400.yade.bin
+	$(PY) -m multiscale run cases/biaxial_smooth.toml --out runs/biaxial-smooth
+
+biaxial-rough: rve/rve_400.yade.bin
+	$(PY) -m multiscale run cases/biaxial_rough.toml --out runs/biaxial-rough
+
+bench-rve: rve/rve_400.yade.bin
+	$(PY) -m bench.bench_rve --packing $< --out docs/bench_rve.json
+
+# The test suite inside a Debian 13 root (dolfinx 0.9, YADE 2025.2): proves the release we are not on.
+D13 := debian13-root
+test-debian13:
+	bash bench/debian13.sh $(D13)
+
+clean:
+	rm -rf .venv *.egg-info runs

@@ -1,0 +1,252 @@
+"""RvePool: a material point made of YADE RVEs served by persistent worker processes.
+
+The pool listens on a loopback TCP port (or a given address), starts W worker
+processes (``python -m yade_scripts.rve_worker``) that connect back and prove
+the run's secret, gives each a contiguous block of RVEs, and then scatters one
+batched request per worker and gathers the replies in Gauss-point order.
+It implements the material interface of ``multiscale.material``.
+"""
+import logging
+import os
+import selectors
+import signal
+import socket
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+from multiscale import protocol
+from multiscale.material import check_strain_increment
+
+log = logging.getLogger("multiscale")
+
+
+class WorkerError(RuntimeError):
+    """A worker died, timed out or reported an error."""
+
+
+def split_evenly(n_items, n_parts):
+    """Contiguous [start, stop) blocks, sizes differing by at most one."""
+    base, extra = divmod(n_items, n_parts)
+    bounds, start = [], 0
+    for w in range(n_parts):
+        stop = start + base + (1 if w < extra else 0)
+        bounds.append((start, stop))
+        start = stop
+    return bounds
+
+
+def _project_root():
+    return os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+class RvePool:
+    def __init__(self, packing, n_points, workers=None, dem_steps_per_strain=1e5, min_dem_steps=2,
+                 log=None, host="127.0.0.1", start_timeout=120.0, python=None):
+        if int(n_points) < 1:
+            raise ValueError(f"n_points must be >= 1, got {n_points}")
+        self.n_points = int(n_points)
+        paths = [packing] * self.n_points if isinstance(packing, (str, os.PathLike)) else list(packing)
+        if len(paths) != self.n_points:
+            raise ValueError(f"packing: got {len(paths)} files for {self.n_points} RVEs")
+        paths = [os.path.abspath(os.fspath(p)) for p in paths]
+        for p in sorted(set(paths)):
+            if not os.path.isfile(p):
+                raise FileNotFoundError(f"RVE packing file {p} does not exist (make rve prepares it)")
+        workers = workers or os.cpu_count() or 1
+        if workers < 1:
+            raise ValueError(f"workers must be >= 1, got {workers}")
+        self.n_workers = min(int(workers), self.n_points)
+        self.k, self.min_steps = float(dem_steps_per_strain), int(min_dem_steps)
+        if not self.k > 0:
+            raise ValueError(f"dem_steps_per_strain must be > 0, got {dem_steps_per_strain}")
+        if self.min_steps < 1:
+            raise ValueError(f"min_dem_steps must be >= 1, got {min_dem_steps}")
+        self.blocks = split_evenly(self.n_points, self.n_workers)
+        self.secret = protocol.new_secret()
+        self.procs, self.chans, self.pids = [], [], []
+        self.diagnostics = {}
+        self.timing = {"dem_seconds": 0.0, "wall_seconds": 0.0, "trials": 0}
+        self._rid = 0
+        self._closed = False
+        self._trial = None
+        try:
+            self._start(host, start_timeout, python or sys.executable)
+            reply = self._scatter("load", [({"paths": paths[a:b], "dem_steps_per_strain": self.k,
+                                              "min_dem_steps": self.min_steps}, None) for a, b in self.blocks])
+            self.stress = np.concatenate([r[1]["stress"] for r in reply])
+            self.tangent = np.concatenate([r[1]["tangent"] for r in reply])
+        except BaseException:
+            self.close()
+            raise
+
+    # --- process management ---
+    def _start(self, host, timeout, python):
+        lsock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        try:
+            lsock.bind((host, 0))
+            lsock.listen(self.n_workers)
+            address = "%s:%d" % lsock.getsockname()
+            env = dict(os.environ)
+            env[protocol.SECRET_ENV] = self.secret
+            env["PYTHONPATH"] = os.pathsep.join([_project_root()] + [p for p in [env.get("PYTHONPATH")] if p])
+            for v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+                env[v] = "1"
+            for w in range(self.n_workers):
+                # own session: a Ctrl-C in the terminal reaches the driver only, which then
+                # stops the workers; the group id outlives the pid, which changes at commits
+                self.procs.append(subprocess.Popen(
+                    [python, "-m", "yade_scripts.rve_worker", "--connect", address, "--worker", str(w)],
+                    env=env, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, start_new_session=True))
+            self.chans = [None] * self.n_workers
+            self.pids = [p.pid for p in self.procs]
+            deadline = time.monotonic() + timeout
+            while any(c is None for c in self.chans):
+                left = deadline - time.monotonic()
+                for w, p in enumerate(self.procs):
+                    if self.chans[w] is None and p.poll() is not None:
+                        raise WorkerError(f"RVE worker {w} exited with code {p.returncode} before connecting")
+                if left <= 0:
+                    raise WorkerError(f"RVE workers did not connect within {timeout:.0f} s")
+                lsock.settimeout(min(left, 1.0))
+                try:
+                    sock, _ = lsock.accept()
+                except socket.timeout:
+                    continue
+                sock.settimeout(timeout)
+                sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+                chan = protocol.Channel(sock)
+                try:
+                    wid = protocol.driver_handshake(chan, self.secret)
+                    w = int(wid)
+                    if not 0 <= w < self.n_workers or self.chans[w] is not None:
+                        raise protocol.ProtocolError(f"unexpected worker id {wid!r}")
+                except (protocol.ProtocolError, ValueError, OSError) as exc:
+                    log.warning("refused a connection: %s", exc)
+                    chan.close()
+                    continue
+                sock.settimeout(None)
+                self.chans[w] = chan
+        finally:
+            lsock.close()
+
+    def _describe(self, w):
+        a, b = self.blocks[w]
+        return f"RVE worker {w} (pid {self.pids[w]}, RVEs {a}..{b - 1})"
+
+    def _scatter(self, op, requests):
+        """Send one request per worker, then gather all replies (workers compute meanwhile)."""
+        if self._closed:
+            raise WorkerError("the RVE pool is closed")
+        self._rid += 1
+        for w, (head, arrays) in enumerate(requests):
+            h = dict(head, op=op, id=self._rid)
+            try:
+                self.chans[w].send(h, arrays)
+            except OSError as exc:
+                raise WorkerError(f"{self._describe(w)} is gone ({exc}) during '{op}'") from None
+        replies, errors = [None] * len(requests), []
+        for w in range(len(requests)):
+            try:
+                h, arrays = self.chans[w].recv()
+            except (protocol.ProtocolError, OSError) as exc:
+                raise WorkerError(f"{self._describe(w)} died during '{op}': {exc}") from None
+            self.pids[w] = h.get("pid", self.pids[w])
+            if h.get("op") == "error":
+                errors.append(f"{self._describe(w)}: {h.get('error')}")
+            elif h.get("id") != self._rid:
+                raise WorkerError(f"{self._describe(w)} answered request {h.get('id')} instead of {self._rid}")
+            replies[w] = (h, arrays)
+        if errors:
+            raise WorkerError(f"'{op}' failed: " + "; ".join(errors))
+        return replies
+
+    # --- material interface ---
+    def evaluate(self, dstrain):
+        de = check_strain_increment(dstrain, self.n_points)
+        t0 = time.perf_counter()
+        reply = self._scatter("trial", [({}, {"dstrain": de[a:b]}) for a, b in self.blocks])
+        wall = time.perf_counter() - t0
+        cat = {k: np.concatenate([r[1][k] for r in reply]) for k in reply[0][1]}
+        self.diagnostics = {k: cat[k] for k in ("dem_steps", "unbalanced", "contacts")}
+        self.timing["dem_seconds"] += sum(r[0]["dem_seconds"] for r in reply)
+        self.timing["wall_seconds"] += wall
+        self.timing["trials"] += 1
+        self._trial = (cat["stress"], cat["tangent"])
+        return cat["stress"].copy(), cat["tangent"].copy()
+
+    def commit(self):
+        if self._trial is None:
+            raise RuntimeError("commit() before any evaluate()")
+        self._scatter("commit", [({}, None)] * self.n_workers)
+        self.stress, self.tangent = self._trial
+        self._trial = None
+
+    def micro_state(self):
+        reply = self._scatter("state", [({}, None)] * self.n_workers)
+        return {k: np.concatenate([r[1][k] for r in reply]) for k in reply[0][1]}
+
+    def save_packings(self, indices, paths):
+        """Save the committed packings of the given RVEs (Gauss-point indices) to files."""
+        per_worker = [[] for _ in range(self.n_workers)]
+        for i, p in zip(indices, paths):
+            if not 0 <= int(i) < self.n_points:
+                raise IndexError(f"RVE index {i} out of range 0..{self.n_points - 1}")
+            for w, (a, b) in enumerate(self.blocks):
+                if a <= i < b:
+                    per_worker[w].append([int(i) - a, os.path.abspath(p)])
+        self._scatter("save", [({"items": items}, None) for items in per_worker])
+
+    def save_state(self, directory):
+        self.save_packings(range(self.n_points), [os.path.join(directory, f"rve_{i:05d}.yade.bin")
+                                                  for i in range(self.n_points)])
+        np.save(os.path.join(directory, "rve_stress.npy"), self.stress)
+        np.save(os.path.join(directory, "rve_tangent.npy"), self.tangent)
+
+    @classmethod
+    def from_state(cls, directory, n_points, **kw):
+        """A pool whose RVEs start from the packings a save_state wrote."""
+        pool = cls([os.path.join(directory, f"rve_{i:05d}.yade.bin") for i in range(n_points)], n_points, **kw)
+        # keep the tangent the run had, not eq. (1) re-evaluated at load, so a resume repeats the run
+        pool.stress = np.load(os.path.join(directory, "rve_stress.npy"))
+        pool.tangent = np.load(os.path.join(directory, "rve_tangent.npy"))
+        return pool
+
+    def close(self):
+        """Stop every worker: a polite shutdown, then the process groups are killed."""
+        if self._closed:
+            return
+        self._closed = True
+        for w, chan in enumerate(self.chans):
+            if chan is None:
+                continue
+            try:
+                chan.sock.settimeout(2.0)
+                chan.send({"op": "shutdown", "id": -1})
+                chan.recv()
+            except (OSError, protocol.ProtocolError):
+                pass
+            chan.close()
+        for p in self.procs:
+            try:
+                os.killpg(p.pid, signal.SIGKILL)
+            except (ProcessLookupError, PermissionError):
+                pass
+            try:
+                p.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                pass
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def __del__(self):
+        try:
+            self.close()
+        except Exception:
+            pass

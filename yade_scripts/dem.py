@@ -1,0 +1,249 @@
+"""YADE-side building blocks shared by the RVE recipe, the worker and the element test.
+
+Everything here runs inside a process that has imported YADE as a library
+(never through the ``yade`` launcher, which opens a Python console on TCP 9000
+and an XML-RPC server on 21000 in every process).
+
+Conventions: 2D Mandel vectors [xx, yy, sqrt(2)*xy], compression negative,
+the out-of-plane axis is z. Disks are YADE spheres with z translation and x/y
+rotations blocked; mass and inertia are those of a cylinder of the packing's
+thickness, and stresses are divided by the cell volume (area x thickness), as
+in Guo & Zhao's original scripts.
+"""
+import contextlib
+import glob
+import io
+import math
+import os
+import sys
+
+# before numpy: a worker forks, so it must not start OpenBLAS's thread pool
+for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_v, "1")
+
+import numpy as np  # noqa: E402
+
+SQRT2 = math.sqrt(2.0)
+
+# Table 1 of the paper and the consolidation target; one source of truth for
+# the RVE recipe (prepare_rve.py validates overrides against RANGES).
+DEFAULTS = {
+    "particles": 400,
+    "radius_min": 3e-3,
+    "radius_max": 7e-3,
+    "density": 2650.0,
+    "young": 600e6,
+    "stiffness_ratio": 0.8,
+    "friction": 0.5,
+    "damping": 0.1,
+    "thickness": 0.1,
+    "pressure": 1e5,
+    "seed": 1,
+    "timestep_factor": 1.0,
+    "consolidation_tolerance": 1e-3,
+    "unbalanced_tolerance": 1e-3,
+    "max_consolidation_steps": 400000,
+}
+
+
+def yade_paths():
+    """Candidate folders holding YADE's Python package (Debian's yade-double)."""
+    env = os.environ.get("MULTISCALE_YADE_PATH")
+    found = [env] if env else []
+    found += sorted(glob.glob("/usr/lib/*-linux-gnu/yade-double/py")) + sorted(glob.glob("/usr/lib/yade*/py"))
+    return found
+
+
+def import_yade():
+    """Import YADE as a library and return the module."""
+    for p in yade_paths():
+        if os.path.isdir(os.path.join(p, "yade")) and p not in sys.path:
+            sys.path.insert(0, p)
+            break
+    try:
+        # YADE's __init__ prints the Python version on every import: keep stdout clean
+        with contextlib.redirect_stdout(io.StringIO()):
+            import yade  # noqa: F401
+            import yade.utils  # noqa: F401
+    except ImportError as exc:
+        raise ImportError(
+            "cannot import YADE: install Debian's 'yade' package (make setup) or point "
+            "MULTISCALE_YADE_PATH at the folder that holds its Python package"
+        ) from exc
+    return yade
+
+
+yade = import_yade()
+from yade import utils  # noqa: E402
+from yade.wrapper import (  # noqa: E402
+    Bo1_Sphere_Aabb,
+    ForceResetter,
+    FrictMat,
+    Ig2_Sphere_Sphere_ScGeom,
+    InsertionSortCollider,
+    InteractionLoop,
+    Ip2_FrictMat_FrictMat_FrictPhys,
+    Law2_ScGeom_FrictPhys_CundallStrack,
+    NewtonIntegrator,
+    Omega,
+)
+from yade.minieigenHP import Matrix3, Vector3  # noqa: E402
+
+O = Omega()
+YADE_VERSION = str(yade.config.version)
+
+
+def engines(damping):
+    """The engine list of every RVE (no boundary controller)."""
+    return [
+        ForceResetter(),
+        InsertionSortCollider([Bo1_Sphere_Aabb()], label="collider"),
+        InteractionLoop(
+            [Ig2_Sphere_Sphere_ScGeom()],
+            [Ip2_FrictMat_FrictMat_FrictPhys()],
+            [Law2_ScGeom_FrictPhys_CundallStrack()],
+        ),
+        NewtonIntegrator(damping=damping, label="newton"),
+    ]
+
+
+def run_steps(n):
+    """Run n DEM steps synchronously in this thread.
+
+    O.run(n, True) polls in 40 ms slices, so short runs are driven step by step."""
+    step = O.step
+    for _ in range(int(n)):
+        step()
+
+
+def solid_area():
+    return sum(math.pi * b.shape.radius ** 2 for b in O.bodies)
+
+
+def cell_area():
+    h = O.cell.hSize
+    return abs(h[0, 0] * h[1, 1] - h[0, 1] * h[1, 0])
+
+
+def void_ratio():
+    a_s = solid_area()
+    return (cell_area() - a_s) / a_s
+
+
+def volume():
+    return O.cell.volume
+
+
+def sym_to_mandel(m):
+    """YADE Matrix3 (or 3x3 array) -> symmetric 2D Mandel vector."""
+    return np.array([m[0, 0], m[1, 1], SQRT2 * 0.5 * (m[0, 1] + m[1, 0])])
+
+
+def mandel_to_matrix3(v):
+    xy = v[2] / SQRT2
+    return Matrix3(v[0], xy, 0.0, xy, v[1], 0.0, 0.0, 0.0, 0.0)
+
+
+def stress():
+    """Love-formula stress of the cell, Mandel (n=3)."""
+    return sym_to_mandel(utils.getStress())
+
+
+# YADE's Voigt order is xx, yy, zz, yz, xz, xy; the 2D in-plane rows/cols:
+_VOIGT_2D = (0, 1, 5)
+# Mandel scaling of those rows/cols (tested in tests/test_rve_tangent.py).
+_MANDEL_SCALE = np.array([1.0, 1.0, SQRT2])
+
+
+def stress_and_tangent_yade():
+    """YADE's utils.getStressAndTangent converted to Mandel (stress (3,), tangent (3,3))."""
+    s, t = utils.getStressAndTangent(volume(), True)
+    T = np.array([[t[i, j] for j in _VOIGT_2D] for i in _VOIGT_2D])
+    return sym_to_mandel(s), T * np.outer(_MANDEL_SCALE, _MANDEL_SCALE)
+
+
+def contact_arrays():
+    """Arrays of the real contacts: normal (m,2), branch (m,2), kn (m,), kt (m,), fn (m,), ft (m,2)."""
+    h = O.cell.hSize
+    normals, branches, kn, kt, fn, ft = [], [], [], [], [], []
+    for i in O.interactions:
+        if not i.isReal:
+            continue
+        b1, b2 = O.bodies[i.id1], O.bodies[i.id2]
+        shift = h * Vector3(*i.cellDist)
+        d = b2.state.pos + shift - b1.state.pos
+        n = i.geom.normal
+        normals.append((n[0], n[1]))
+        branches.append((d[0], d[1]))
+        kn.append(i.phys.kn)
+        kt.append(i.phys.ks)
+        fn.append(i.phys.normalForce.dot(n))
+        ft.append((i.phys.shearForce[0], i.phys.shearForce[1]))
+    m = len(kn)
+    return {
+        "normal": np.array(normals).reshape(m, 2),
+        "branch": np.array(branches).reshape(m, 2),
+        "kn": np.array(kn),
+        "kt": np.array(kt),
+        "fn": np.array(fn),
+        "ft": np.array(ft).reshape(m, 2),
+    }
+
+
+def tangent_eq1(c, vol):
+    """Eq. (1) of the paper (Kruyt & Rothenburg) from contact arrays, in Mandel.
+
+    D_ijkl = 1/V sum(kn n_i d_j n_k d_l + kt t_i d_j t_k d_l), symmetrized in (ij)
+    and (kl) because it acts on and returns symmetric tensors."""
+    n, d = c["normal"], c["branch"]
+    t = np.stack([-n[:, 1], n[:, 0]], axis=1)
+    D = (np.einsum("c,ci,cj,ck,cl->ijkl", c["kn"], n, d, n, d)
+         + np.einsum("c,ci,cj,ck,cl->ijkl", c["kt"], t, d, t, d)) / vol
+    D = 0.25 * (D + D.transpose(1, 0, 2, 3) + D.transpose(0, 1, 3, 2) + D.transpose(1, 0, 3, 2))
+    idx = ((0, 0), (1, 1), (0, 1))
+    M = np.array([[D[a + b] for b in idx] for a in idx])
+    return M * np.outer(_MANDEL_SCALE, _MANDEL_SCALE)
+
+
+def fabric_mandel():
+    """Contact-normal fabric tensor (2D, trace 1) as Mandel."""
+    c = contact_arrays()
+    n = c["normal"]
+    if len(n) == 0:
+        return np.array([0.5, 0.5, 0.0])
+    f = np.einsum("ci,cj->ij", n, n) / len(n)
+    return np.array([f[0, 0], f[1, 1], SQRT2 * f[0, 1]])
+
+
+def coordination():
+    """Mechanical coordination number 2*Nc/Np of the cell."""
+    nc = sum(1 for i in O.interactions if i.isReal)
+    return 2.0 * nc / max(len(O.bodies), 1), nc
+
+
+def mean_rotation():
+    """Mean particle rotation about z (rad) since the reference state."""
+    rots = []
+    for b in O.bodies:
+        q = b.state.ori * b.state.refOri.conjugate()
+        axis, angle = q.toAxisAngle()
+        rots.append(angle * (1.0 if axis[2] >= 0 else -1.0))
+    return float(np.mean(rots)) if rots else 0.0
+
+
+def dem_steps_for(dstrain, k, min_steps):
+    """n = max(min_steps, ceil(k * max|de|)) with de the tensor components."""
+    comps = np.abs([dstrain[0], dstrain[1], dstrain[2] / SQRT2])
+    return max(int(min_steps), int(math.ceil(k * float(np.max(comps)))))
+
+
+def apply_strain(dstrain, k, min_steps):
+    """Deform the periodic cell homogeneously by the Mandel strain increment over n steps.
+
+    Returns n. The velocity gradient is reset to zero afterwards so that the
+    committed state is at rest with respect to the cell."""
+    n = dem_steps_for(dstrain, k, min_steps)
+    O.cell.velGrad = mandel_to_matrix3(np.asarray(dstrain) / (n * O.dt))
+    run_steps(n)
+    O.cell.velGrad = Matrix3.Zero
+    return n

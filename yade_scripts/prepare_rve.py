@@ -1,0 +1,204 @@
+"""Prepare the RVE packing of Guo & Zhao's biaxial study.
+
+Recipe: a loose periodic 2D cloud of disks (radii uniform in [radius_min,
+radius_max]), isotropically consolidated without friction to ``pressure`` by
+PeriTriaxController (frictionless consolidation gives the dense state), then
+friction is switched on, velocities are zeroed, the cell transformation is
+reset and the packing is saved with its metadata.
+
+    python -m yade_scripts.prepare_rve --particles 400 --seed 1 --out rve/rve_400.yade.bin
+"""
+import argparse
+import json
+import math
+import os
+import sys
+import time
+import tomllib
+
+from yade_scripts import dem
+from yade_scripts.dem import O, Matrix3, Vector3
+
+# name -> (type, lower bound, lower inclusive, upper bound)
+RANGES = {
+    "particles": (int, 2, True, 100000),
+    "radius_min": (float, 0.0, False, math.inf),
+    "radius_max": (float, 0.0, False, math.inf),
+    "density": (float, 0.0, False, math.inf),
+    "young": (float, 0.0, False, math.inf),
+    "stiffness_ratio": (float, 0.0, True, math.inf),
+    "friction": (float, 0.0, True, math.pi / 2),
+    "damping": (float, 0.0, True, 1.0),
+    "thickness": (float, 0.0, False, math.inf),
+    "pressure": (float, 0.0, False, math.inf),
+    "seed": (int, 0, True, 2 ** 31 - 1),
+    "timestep_factor": (float, 0.0, False, 10.0),
+    "consolidation_tolerance": (float, 0.0, False, 1.0),
+    "unbalanced_tolerance": (float, 0.0, False, 1.0),
+    "max_consolidation_steps": (int, 1, True, 10 ** 9),
+}
+
+
+def validate(params):
+    """Return a complete, checked parameter dict; ValueError names the bad parameter."""
+    unknown = set(params) - set(DEFAULT_KEYS)
+    if unknown:
+        raise ValueError(f"unknown RVE parameter(s) {sorted(unknown)}; allowed: {sorted(DEFAULT_KEYS)}")
+    p = dict(dem.DEFAULTS)
+    p.update(params)
+    for name, (typ, lo, lo_incl, hi) in RANGES.items():
+        v = p[name]
+        if typ is int and (isinstance(v, bool) or not isinstance(v, int)):
+            raise ValueError(f"RVE parameter {name} must be an integer, got {v!r}")
+        if typ is float:
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise ValueError(f"RVE parameter {name} must be a number, got {v!r}")
+            v = p[name] = float(v)
+        ok_lo = v >= lo if lo_incl else v > lo
+        if not (ok_lo and v <= hi and math.isfinite(v)):
+            lb = "[" if lo_incl else "("
+            raise ValueError(f"RVE parameter {name} must be in {lb}{lo}, {hi}], got {v!r}")
+    if not p["radius_min"] < p["radius_max"]:
+        raise ValueError(f"RVE parameters radius_min ({p['radius_min']}) must be < radius_max ({p['radius_max']})")
+    return p
+
+
+DEFAULT_KEYS = tuple(dem.DEFAULTS)
+
+
+def build_cloud(p):
+    """A fresh scene with a loose periodic cloud of disks and the RVE engines."""
+    from yade import pack
+
+    O.reset()
+    O.periodic = True
+    r_mean = 0.5 * (p["radius_min"] + p["radius_max"])
+    fuzz = (p["radius_max"] - p["radius_min"]) / (2 * r_mean)
+    mean_sq = (p["radius_max"] ** 3 - p["radius_min"] ** 3) / (3 * (p["radius_max"] - p["radius_min"]))
+    side = math.sqrt(p["particles"] * math.pi * mean_sq * 1.9)  # loose: solid fraction ~0.53
+    O.materials.append(FrictMat(p, 0.0))
+    sp = pack.SpherePack()
+    z = 0.5 * p["thickness"]
+    n = sp.makeCloud(minCorner=(0, 0, z), maxCorner=(side, side, z), rMean=r_mean, rRelFuzz=fuzz,
+                     num=p["particles"], periodic=True, seed=p["seed"])
+    if n != p["particles"]:
+        raise RuntimeError(f"could place only {n} of {p['particles']} disks in the initial cloud")
+    sp.toSimulation()
+    O.cell.hSize = Matrix3(side, 0, 0, 0, side, 0, 0, 0, p["thickness"])
+    for b in O.bodies:
+        b.state.blockedDOFs = "zXY"
+        b.state.mass = p["density"] * p["thickness"] * math.pi * b.shape.radius ** 2
+        iz = 0.5 * b.state.mass * b.shape.radius ** 2
+        b.state.inertia = Vector3(0.5 * iz, 0.5 * iz, iz)
+    # the original scripts use the P-wave estimate as it is
+    O.dt = p["timestep_factor"] * dem.utils.PWaveTimeStep()
+
+
+def FrictMat(p, friction):
+    return dem.yade.wrapper.FrictMat(young=p["young"], poisson=p["stiffness_ratio"],
+                                     frictionAngle=friction, density=p["density"])
+
+
+def consolidate(p, log=print):
+    """Frictionless isotropic consolidation to p['pressure']; returns steps run."""
+    ctrl = dem.yade.wrapper.PeriTriaxController(
+        dynCell=True, goal=Vector3(-p["pressure"], -p["pressure"], 0), stressMask=3,
+        relStressTol=p["consolidation_tolerance"], maxUnbalanced=p["unbalanced_tolerance"],
+        maxStrainRate=Vector3(0.5, 0.5, 0.0), label="consolidation")
+    O.engines = dem.engines(p["damping"])[:3] + [ctrl] + dem.engines(p["damping"])[3:]
+    steps, chunk, t0 = 0, 500, time.time()
+    while True:
+        dem.run_steps(chunk)
+        steps += chunk
+        s = dem.stress()
+        unb = dem.utils.unbalancedForce()
+        err = max(abs(s[0] + p["pressure"]), abs(s[1] + p["pressure"])) / p["pressure"]
+        if steps % 10000 == 0:
+            log(f"  consolidation step {steps}: sxx={s[0]:.4g} syy={s[1]:.4g} e={dem.void_ratio():.4f} "
+                f"unbalanced={unb:.3g} ({time.time() - t0:.0f} s)")
+        if err < p["consolidation_tolerance"] and unb < p["unbalanced_tolerance"]:
+            break
+        if steps >= p["max_consolidation_steps"]:
+            raise RuntimeError(f"consolidation did not reach {p['pressure']} Pa within "
+                               f"max_consolidation_steps={p['max_consolidation_steps']} (stress {s}, unbalanced {unb:.3g})")
+    O.engines = dem.engines(p["damping"])
+    return steps
+
+
+def finalize(p):
+    """Switch friction on for the material and every contact; start the RVE at rest."""
+    O.materials[0].frictionAngle = p["friction"]
+    dem.utils.setContactFriction(p["friction"])
+    O.cell.trsf = Matrix3.Identity
+    O.cell.velGrad = Matrix3.Zero
+    for b in O.bodies:
+        b.state.vel = Vector3.Zero
+        b.state.angVel = Vector3.Zero
+        b.state.refPos = b.state.pos
+        b.state.refOri = b.state.ori
+
+
+def summary(p, steps, seconds):
+    coord, nc = dem.coordination()
+    s = dem.stress()
+    return {
+        "parameters": p,
+        "void_ratio": dem.void_ratio(),
+        "mean_stress": 0.5 * (s[0] + s[1]),
+        "stress_mandel": s.tolist(),
+        "coordination": coord,
+        "contacts": nc,
+        "consolidation_steps": steps,
+        "dt": O.dt,
+        "seconds": seconds,
+        "yade_version": dem.YADE_VERSION,
+        "cell_size": [O.cell.hSize[0, 0], O.cell.hSize[1, 1], O.cell.hSize[2, 2]],
+    }
+
+
+def prepare(params, out, log=print):
+    """Prepare, save ``out`` and ``out + '.json'`` (metadata); return the metadata."""
+    p = validate(params)
+    t0 = time.time()
+    build_cloud(p)
+    steps = consolidate(p, log)
+    finalize(p)
+    meta = summary(p, steps, time.time() - t0)
+    O.tags["multiscale_meta"] = json.dumps(meta)
+    os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
+    tmp = out + ".tmp" + os.path.splitext(out)[1]
+    O.save(tmp)
+    os.replace(tmp, out)
+    with open(out + ".json", "w") as f:
+        json.dump(meta, f, indent=2)
+    return meta
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(prog="prepare_rve", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--config", help="TOML file with RVE parameters (a table [rve] or top-level keys)")
+    ap.add_argument("--out", required=True, help="packing file to write (.yade.bin, .yade.gz or .xml)")
+    for name, (typ, *_r) in RANGES.items():
+        ap.add_argument("--" + name.replace("_", "-"), dest=name, type=typ, default=None,
+                        help=f"default {dem.DEFAULTS[name]}")
+    a = ap.parse_args(argv)
+    params = {}
+    if a.config:
+        with open(a.config, "rb") as f:
+            data = tomllib.load(f)
+        params.update(data.get("rve", data))
+    params.update({k: getattr(a, k) for k in RANGES if getattr(a, k) is not None})
+    try:
+        meta = prepare(params, a.out)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(f"RVE saved to {a.out}: {meta['parameters']['particles']} disks, e0={meta['void_ratio']:.4f}, "
+          f"p0={-meta['mean_stress']:.4g} Pa, coordination={meta['coordination']:.3f}, "
+          f"contacts={meta['contacts']}, {meta['consolidation_steps']} steps, {meta['seconds']:.1f} s, YADE {meta['yade_version']}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

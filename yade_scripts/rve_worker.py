@@ -1,0 +1,287 @@
+"""The long-lived RVE worker: hosts many RVEs (one YADE scene each) and serves
+trial / commit / state / save requests from the driver over an authenticated socket.
+
+    MULTISCALE_SECRET=... python -m yade_scripts.rve_worker --connect HOST:PORT --worker ID
+
+Exact rollback by fork: the process that talks to the driver always holds the
+committed state. A trial runs in a forked child (copy-on-write, so it costs
+page copies, not serialization) that reports its results through a pipe and
+then waits. Another trial kills that child and forks a fresh one from the
+committed state; a commit hands the connection to the child, which becomes
+the server, and the old process exits. Scenes are never serialized on the hot
+path. The worker's pid therefore changes at each commit; the driver tracks the
+process group and the ``pid`` field of every reply.
+"""
+# yade_scripts.dem comes first: it pins the thread counts before numpy loads
+from yade_scripts import dem  # isort: skip
+from yade_scripts.dem import O  # isort: skip
+
+import argparse
+import os
+import signal
+import struct
+import sys
+import time
+import traceback
+
+import numpy as np
+
+from multiscale import protocol
+
+
+class RequestError(Exception):
+    """A request the worker understood but cannot carry out (reported, worker survives)."""
+
+
+def _write_all(fd, data):
+    view = memoryview(data)
+    while view:
+        view = view[os.write(fd, view):]
+
+
+def _read_exact(fd, n):
+    parts, got = [], 0
+    while got < n:
+        b = os.read(fd, n - got)
+        if not b:
+            return None
+        parts.append(b)
+        got += len(b)
+    return b"".join(parts)
+
+
+def _send_pipe(fd, header, arrays):
+    jb, blob = protocol.encode(header, arrays)
+    _write_all(fd, struct.pack("<QQ", len(jb), len(blob)) + jb + blob)
+
+
+def _recv_pipe(fd):
+    head = _read_exact(fd, 16)
+    if head is None:
+        return None
+    jl, bl = struct.unpack("<QQ", head)
+    return protocol.decode(_read_exact(fd, jl), _read_exact(fd, bl) if bl else b"")
+
+
+class Worker:
+    def __init__(self, chan, worker_id):
+        self.chan = chan
+        self.id = worker_id
+        self.scenes = []          # YADE scene index of each hosted RVE
+        self.k = 1e5
+        self.min_steps = 2
+        self.child = None         # (pid, command fd) of the pending trial
+
+    # --- RVE operations (run in the process that holds the scenes) ---
+    def _load(self, h):
+        paths = h.get("paths")
+        if not isinstance(paths, list) or not paths or not all(isinstance(p, str) for p in paths):
+            raise RequestError("load: 'paths' must be a non-empty list of packing files, one per RVE")
+        for p in paths:
+            if not os.path.isfile(p):
+                raise RequestError(f"load: packing file {p!r} does not exist")
+        self._set_stepping(h)
+        self._discard_child()
+        if self.scenes:
+            raise RequestError("load: this worker already holds RVEs")
+        stress, tangent = [], []
+        for p in paths:
+            idx = O.addScene()
+            O.switchToScene(idx)
+            O.load(p)
+            self.scenes.append(idx)
+            # Right after a frictionless consolidation no contact carries shear force,
+            # and YADE's getStressAndTangent then leaves out every k_t term; eq. (1)
+            # itself has them, so the committed tangent at load comes from eq. (1).
+            c = dem.contact_arrays()
+            stress.append(dem.stress())
+            tangent.append(dem.tangent_eq1(c, dem.volume()))
+        return {"count": len(paths)}, {"stress": np.array(stress), "tangent": np.array(tangent)}
+
+    def _set_stepping(self, h):
+        k, m = h.get("dem_steps_per_strain", self.k), h.get("min_dem_steps", self.min_steps)
+        if not isinstance(k, (int, float)) or not k > 0:
+            raise RequestError(f"dem_steps_per_strain must be > 0, got {k!r}")
+        if not isinstance(m, int) or m < 1:
+            raise RequestError(f"min_dem_steps must be an integer >= 1, got {m!r}")
+        self.k, self.min_steps = float(k), m
+
+    def _check_strain(self, arrays):
+        de = arrays.get("dstrain")
+        if de is None or de.shape != (len(self.scenes), 3) or de.dtype.kind != "f":
+            shape = None if de is None else de.shape
+            raise RequestError(f"trial: 'dstrain' must be a float array of shape ({len(self.scenes)}, 3), got {shape}")
+        if not np.all(np.isfinite(de)):
+            raise RequestError("trial: 'dstrain' contains NaN or inf")
+        return de
+
+    def _compute_trial(self, de):
+        m = len(self.scenes)
+        out = {"stress": np.empty((m, 3)), "tangent": np.empty((m, 3, 3)), "dem_steps": np.empty(m, dtype=np.int64),
+               "unbalanced": np.empty(m), "contacts": np.empty(m, dtype=np.int64)}
+        t0 = time.perf_counter()
+        dem_time = 0.0
+        for j, idx in enumerate(self.scenes):
+            O.switchToScene(idx)
+            t = time.perf_counter()
+            out["dem_steps"][j] = dem.apply_strain(de[j], self.k, self.min_steps)
+            dem_time += time.perf_counter() - t
+            out["stress"][j], out["tangent"][j] = dem.stress_and_tangent_yade()
+            out["unbalanced"][j] = dem.utils.unbalancedForce()
+            out["contacts"][j] = O.interactions.countReal()
+        return {"dem_seconds": dem_time, "trial_seconds": time.perf_counter() - t0}, out
+
+    def _state(self, h):
+        m = len(self.scenes)
+        out = {"void_ratio": np.empty(m), "coordination": np.empty(m), "fabric": np.empty((m, 3)),
+               "rotation": np.empty(m), "stress": np.empty((m, 3)), "contacts": np.empty(m, dtype=np.int64)}
+        for j, idx in enumerate(self.scenes):
+            O.switchToScene(idx)
+            out["void_ratio"][j] = dem.void_ratio()
+            out["coordination"][j], out["contacts"][j] = dem.coordination()
+            out["fabric"][j] = dem.fabric_mandel()
+            out["rotation"][j] = dem.mean_rotation()
+            out["stress"][j] = dem.stress()
+        return {}, out
+
+    def _save(self, h):
+        items = h.get("items")
+        if not isinstance(items, list):
+            raise RequestError("save: 'items' must be a list of [local index, path]")
+        for it in items:
+            if not (isinstance(it, list) and len(it) == 2 and isinstance(it[0], int)
+                    and 0 <= it[0] < len(self.scenes) and isinstance(it[1], str)):
+                raise RequestError(f"save: bad item {it!r} (this worker holds {len(self.scenes)} RVEs)")
+        for j, path in items:
+            O.switchToScene(self.scenes[j])
+            tmp = path + ".part" + os.path.splitext(path)[1]
+            O.save(tmp)
+            os.replace(tmp, path)
+        return {"saved": len(items)}, {}
+
+    # --- fork-based trial / commit ---
+    def _discard_child(self):
+        if self.child is not None:
+            pid, cmd = self.child
+            self.child = None
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+            os.close(cmd)
+            os.waitpid(pid, 0)
+
+    def _trial(self, h, arrays):
+        self._set_stepping(h)
+        de = self._check_strain(arrays)
+        self._discard_child()
+        res_r, res_w = os.pipe()
+        cmd_r, cmd_w = os.pipe()
+        pid = os.fork()
+        if pid == 0:
+            os.close(res_r)
+            os.close(cmd_w)
+            try:
+                head, out = self._compute_trial(de)
+            except Exception as exc:  # reported to the driver by the parent
+                head, out = {"error": f"{type(exc).__name__}: {exc}"}, {}
+            _send_pipe(res_w, head, out)
+            os.close(res_w)
+            msg = _recv_pipe(cmd_r)
+            if msg is None or msg[0].get("cmd") != "commit":
+                os._exit(0)
+            os.close(cmd_r)
+            # promoted: take over the connection where the old server left it
+            c = msg[0]
+            self.chan.sent, self.chan.received = c["sent"], c["received"]
+            raise _Promoted(c["reply_id"])
+        os.close(res_w)
+        os.close(cmd_r)
+        self.child = (pid, cmd_w)
+        msg = _recv_pipe(res_r)
+        os.close(res_r)
+        if msg is None:
+            self._discard_child()
+            raise RequestError("trial: the DEM computation crashed (the committed state is intact)")
+        head, out = msg
+        if "error" in head:
+            self._discard_child()
+            raise RequestError("trial: " + head["error"])
+        return head, out
+
+    def _commit(self, h):
+        if self.child is None:
+            raise RequestError("commit: there is no trial to commit")
+        pid, cmd = self.child
+        _send_pipe(cmd, {"cmd": "commit", "sent": self.chan.sent, "received": self.chan.received,
+                         "reply_id": h.get("id")}, {})
+        # the child now owns the connection; this process must not touch it again
+        os._exit(0)
+
+    def serve(self):
+        handlers = {"load": lambda h, a: self._load(h), "state": lambda h, a: self._state(h),
+                    "save": lambda h, a: self._save(h), "trial": self._trial}
+        while True:
+            try:
+                h, arrays = self.chan.recv()
+            except protocol.PeerClosed:
+                return 0
+            except protocol.ProtocolError as exc:
+                # framing can no longer be trusted: say why and leave
+                try:
+                    self.chan.send({"op": "error", "error": str(exc), "fatal": True, "pid": os.getpid()})
+                except OSError:
+                    pass
+                print(f"worker {self.id}: {exc}", file=sys.stderr)
+                return 3
+            op, rid = h.get("op"), h.get("id")
+            reply = {"op": "ok", "id": rid, "pid": os.getpid()}
+            try:
+                if op == "shutdown":
+                    self._discard_child()
+                    self.chan.send(reply)
+                    return 0
+                if op == "commit":
+                    self._commit(h)
+                if op not in handlers:
+                    raise RequestError(f"unknown operation {op!r}")
+                if op != "trial" and not self.scenes and op != "load":
+                    raise RequestError(f"{op}: no RVEs loaded")
+                head, out = handlers[op](h, arrays)
+                reply.update(head)
+                self.chan.send(reply, out)
+            except _Promoted as p:
+                self.child = None
+                self.chan.send({"op": "ok", "id": p.reply_id, "pid": os.getpid()})
+            except RequestError as exc:
+                self.chan.send({"op": "error", "id": rid, "error": str(exc), "pid": os.getpid()})
+            except Exception as exc:
+                traceback.print_exc()
+                self.chan.send({"op": "error", "id": rid, "error": f"{type(exc).__name__}: {exc}", "pid": os.getpid()})
+
+
+class _Promoted(Exception):
+    def __init__(self, reply_id):
+        self.reply_id = reply_id
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(prog="rve_worker", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--connect", required=True, help="driver address HOST:PORT")
+    ap.add_argument("--worker", default=str(os.getpid()), help="worker id announced to the driver")
+    ap.add_argument("--max-message", type=int, default=protocol.MAX_BLOB, help="largest accepted message body (bytes)")
+    a = ap.parse_args(argv)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the driver decides when workers stop
+    try:
+        secret = protocol.secret_from_env()
+        chan = protocol.Channel(protocol.connect(a.connect), max_blob=a.max_message)
+        protocol.worker_handshake(chan, secret, a.worker)
+    except (protocol.ProtocolError, OSError) as exc:
+        print(f"worker {a.worker}: cannot join the driver at {a.connect}: {exc}", file=sys.stderr)
+        return 2
+    return Worker(chan, a.worker).serve()
+
+
+if __name__ == "__main__":
+    sys.exit(main())
