@@ -159,6 +159,8 @@ def stress_and_tangent_yade():
     """YADE's utils.getStressAndTangent converted to Mandel (stress (3,), tangent (3,3))."""
     s, t = utils.getStressAndTangent(volume(), True)
     T = np.array([[t[i, j] for j in _VOIGT_2D] for i in _VOIGT_2D])
+    # YADE fills only the upper triangle (its Matrix6 holds plain tensor components)
+    T = np.triu(T) + np.triu(T, 1).T
     return sym_to_mandel(s), T * np.outer(_MANDEL_SCALE, _MANDEL_SCALE)
 
 

@@ -1,0 +1,31 @@
+"""Shared fixtures: small real RVE packings prepared once per test session."""
+import os
+import subprocess
+import sys
+
+import pytest
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def prepare(out, particles, seed=1):
+    subprocess.run([sys.executable, "-m", "yade_scripts.prepare_rve", "--particles", str(particles),
+                    "--seed", str(seed), "--out", str(out)], check=True, cwd=ROOT,
+                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    return str(out)
+
+
+@pytest.fixture(scope="session")
+def rve60(tmp_path_factory):
+    return prepare(tmp_path_factory.mktemp("rve") / "rve_60.yade.bin", 60)
+
+
+@pytest.fixture(scope="session")
+def rve100(tmp_path_factory):
+    return prepare(tmp_path_factory.mktemp("rve") / "rve_100.yade.bin", 100)
+
+
+def worker_pids():
+    """pids of every live rve_worker process on the machine."""
+    out = subprocess.run(["pgrep", "-f", "yade_scripts.rve_worker"], capture_output=True, text=True).stdout
+    return {int(p) for p in out.split()}

@@ -1,0 +1,180 @@
+"""Real YADE workers: rollback, commit, wrong secrets, bad requests, process hygiene."""
+import os
+import signal
+import socket
+import subprocess
+import sys
+import textwrap
+import time
+
+import numpy as np
+import pytest
+
+from conftest import ROOT, worker_pids
+from multiscale import protocol
+from multiscale.pool import RvePool, WorkerError
+
+STEP = np.array([0.0, -1e-3, 0.0])
+
+
+def raw_worker(secret_for_worker):
+    """A listening socket and one worker process started by hand."""
+    lsock = socket.socket()
+    lsock.bind(("127.0.0.1", 0))
+    lsock.listen(1)
+    env = dict(os.environ, **{protocol.SECRET_ENV: secret_for_worker, "PYTHONPATH": ROOT})
+    proc = subprocess.Popen([sys.executable, "-m", "yade_scripts.rve_worker", "--connect",
+                             "%s:%d" % lsock.getsockname(), "--worker", "0"], env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    lsock.settimeout(60)
+    sock, _ = lsock.accept()
+    lsock.close()
+    return protocol.Channel(sock), proc
+
+
+def test_wrong_secret_is_refused():
+    chan, proc = raw_worker(protocol.new_secret())
+    with pytest.raises(protocol.ProtocolError, match="wrong secret"):
+        protocol.driver_handshake(chan, protocol.new_secret())
+    assert proc.wait(30) == 2
+    assert "cannot join the driver" in proc.stderr.read()
+
+
+def test_bad_requests_get_clear_errors_and_garbage_ends_the_worker(rve60):
+    secret = protocol.new_secret()
+    chan, proc = raw_worker(secret)
+    try:
+        protocol.driver_handshake(chan, secret)
+        chan.send({"op": "load", "id": 1, "paths": [rve60, rve60]})
+        assert chan.recv()[0]["op"] == "ok"
+        for head, arrays, msg in [
+            ({"op": "frobnicate", "id": 2}, None, "unknown operation"),
+            ({"op": "trial", "id": 3}, {"dstrain": np.zeros((3, 3))}, r"shape \(2, 3\)"),
+            ({"op": "trial", "id": 4}, {"dstrain": np.full((2, 3), np.nan)}, "NaN"),
+            ({"op": "commit", "id": 5}, None, "no trial to commit"),
+            ({"op": "load", "id": 6, "paths": ["/nonexistent.yade.bin"]}, None, "does not exist"),
+        ]:
+            chan.send(head, arrays)
+            h, _ = chan.recv()
+            assert h["op"] == "error" and h["id"] == head["id"], h
+            assert msg in h["error"] or __import__("re").search(msg, h["error"]), h["error"]
+        # still serving after all that
+        chan.send({"op": "trial", "id": 7}, {"dstrain": np.tile(STEP, (2, 1))})
+        h, arr = chan.recv()
+        assert h["op"] == "ok" and arr["stress"].shape == (2, 3)
+        # a frame that is not ours: the worker says why and exits cleanly
+        chan.sock.sendall(b"\x00" * 64)
+        h, _ = chan.recv()
+        assert h["op"] == "error" and h["fatal"] and "magic" in h["error"]
+        assert proc.wait(30) == 3
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+
+
+def test_rollback_is_exact_and_commit_continues(rve60):
+    with RvePool(rve60, 3, workers=1) as pool:
+        de = np.tile(STEP, (3, 1))
+        s1, t1 = pool.evaluate(de)
+        s2, t2 = pool.evaluate(de * 0.5)
+        s3, t3 = pool.evaluate(de)
+        assert np.array_equal(s1, s3) and np.array_equal(t1, t3)
+        assert not np.allclose(s1, s2)
+        pool.commit()
+        np.testing.assert_array_equal(pool.stress, s1)
+        s4, _ = pool.evaluate(de)
+        pool.commit()
+        assert pool.diagnostics["dem_steps"].tolist() == [100, 100, 100]
+    # the same two increments applied in one process, without any rollback machinery
+    code = textwrap.dedent(f"""
+        import numpy as np
+        from yade_scripts import dem
+        dem.O.load({rve60!r})
+        for _ in range(2):
+            dem.apply_strain(np.array({STEP.tolist()}), 1e5, 2)
+        print(*[float(x).hex() for x in dem.stress_and_tangent_yade()[0]])
+    """)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=True).stdout
+    direct = np.array([float.fromhex(x) for x in out.split()])
+    np.testing.assert_array_equal(s4[0], direct)
+    assert not np.allclose(s4[0], s1[0])
+
+
+def test_one_and_two_workers_agree(rve60):
+    de = np.array([[0.0, -1e-3, 0.0], [2e-4, -8e-4, 1e-4], [0.0, -5e-4, -3e-4], [1e-4, 1e-4, 0.0]])
+    results = []
+    for w in (1, 2):
+        with RvePool(rve60, 4, workers=w) as pool:
+            s, t = pool.evaluate(de)
+            pool.commit()
+            s2, t2 = pool.evaluate(de)
+            results.append((s, t, s2, t2, pool.micro_state()))
+    for a, b in zip(results[0][:4], results[1][:4]):
+        np.testing.assert_array_equal(a, b)
+    for k in results[0][4]:
+        np.testing.assert_array_equal(results[0][4][k], results[1][4][k])
+
+
+def test_bad_strain_arrays_are_clear_errors(rve60):
+    with RvePool(rve60, 2, workers=1) as pool:
+        with pytest.raises(ValueError, match=r"shape \(2, 3\)"):
+            pool.evaluate(np.zeros((2, 2)))
+        with pytest.raises(ValueError, match="NaN"):
+            pool.evaluate(np.array([[0, np.nan, 0], [0, 0, 0]]))
+        with pytest.raises(RuntimeError, match="commit"):
+            pool.commit()
+
+
+def test_micro_state_and_saved_packings(rve60, tmp_path):
+    with RvePool(rve60, 2, workers=2) as pool:
+        ms = pool.micro_state()
+        assert set(ms) >= {"void_ratio", "coordination", "fabric", "rotation"}
+        assert 0.1 < ms["void_ratio"][0] < 0.3 and 3 < ms["coordination"][0] < 6
+        np.testing.assert_allclose(ms["fabric"][:, 0] + ms["fabric"][:, 1], 1.0)
+        pool.evaluate(np.tile(STEP, (2, 1)))
+        pool.commit()
+        s_committed = pool.stress.copy()
+        pool.evaluate(np.tile(STEP * 3, (2, 1)))  # pending trial must not leak into the saved state
+        paths = [str(tmp_path / "a.yade.bin"), str(tmp_path / "b.yade.bin")]
+        pool.save_packings([0, 1], paths)
+    with RvePool(paths, 2, workers=1) as again:
+        np.testing.assert_allclose(again.micro_state()["stress"], s_committed, rtol=1e-12)
+
+
+def test_no_orphans_on_exception_and_dead_worker_is_named(rve60):
+    before = worker_pids()
+    with pytest.raises(ZeroDivisionError):
+        with RvePool(rve60, 2, workers=2) as pool:
+            pool.evaluate(np.tile(STEP, (2, 1)))
+            pool.commit()
+            1 / 0
+    time.sleep(0.2)
+    assert worker_pids() - before == set()
+    with RvePool(rve60, 4, workers=2) as pool:
+        os.killpg(pool.procs[1].pid, signal.SIGKILL)
+        with pytest.raises(WorkerError, match=r"RVE worker 1 \(pid \d+, RVEs 2\.\.3\) died"):
+            pool.evaluate(np.tile(STEP, (4, 1)))
+    time.sleep(0.2)
+    assert worker_pids() - before == set()
+
+
+def test_ctrl_c_leaves_no_orphans(rve60):
+    before = worker_pids()
+    code = textwrap.dedent(f"""
+        import numpy as np, sys
+        from multiscale.pool import RvePool
+        with RvePool({rve60!r}, 4, workers=2) as pool:
+            print("ready", flush=True)
+            while True:
+                pool.evaluate(np.tile([0, -1e-3, 0], (4, 1)))
+                pool.commit()
+    """)
+    proc = subprocess.Popen([sys.executable, "-c", code], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert proc.stdout.readline().strip() == "ready"
+    time.sleep(0.5)
+    assert worker_pids() - before, "workers should be running"
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=30)
+    assert "KeyboardInterrupt" in err
+    time.sleep(0.3)
+    assert worker_pids() - before == set()
