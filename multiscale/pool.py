@@ -68,7 +68,9 @@ class RvePool:
         self.secret = protocol.new_secret()
         self.procs, self.chans, self.pids = [], [], []
         self.diagnostics = {}
-        self.timing = {"dem_seconds": 0.0, "wall_seconds": 0.0, "trials": 0}
+        self.timing = dict.fromkeys(("dem_seconds", "trial_seconds", "discard_seconds", "fork_seconds",
+                                     "wall_seconds", "commit_seconds"), 0.0)
+        self.timing.update(trials=0, commits=0)
         self._rid = 0
         self._closed = False
         self._trial = None
@@ -171,7 +173,8 @@ class RvePool:
         wall = time.perf_counter() - t0
         cat = {k: np.concatenate([r[1][k] for r in reply]) for k in reply[0][1]}
         self.diagnostics = {k: cat[k] for k in ("dem_steps", "unbalanced", "contacts")}
-        self.timing["dem_seconds"] += sum(r[0]["dem_seconds"] for r in reply)
+        for k in ("dem_seconds", "trial_seconds", "discard_seconds", "fork_seconds"):
+            self.timing[k] += sum(r[0][k] for r in reply)
         self.timing["wall_seconds"] += wall
         self.timing["trials"] += 1
         self._trial = (cat["stress"], cat["tangent"])
@@ -180,7 +183,10 @@ class RvePool:
     def commit(self):
         if self._trial is None:
             raise RuntimeError("commit() before any evaluate()")
+        t0 = time.perf_counter()
         self._scatter("commit", [({}, None)] * self.n_workers)
+        self.timing["commit_seconds"] += time.perf_counter() - t0
+        self.timing["commits"] += 1
         self.stress, self.tangent = self._trial
         self._trial = None
 

@@ -174,9 +174,11 @@ class Worker:
     def _trial(self, h, arrays):
         self._set_stepping(h)
         de = self._check_strain(arrays)
+        t0 = time.perf_counter()
         self._discard_child()
         res_r, res_w = os.pipe()
         cmd_r, cmd_w = os.pipe()
+        t1 = time.perf_counter()
         pid = os.fork()
         if pid == 0:
             os.close(res_r)
@@ -195,6 +197,7 @@ class Worker:
             c = msg[0]
             self.chan.sent, self.chan.received = c["sent"], c["received"]
             raise _Promoted(c["reply_id"])
+        t2 = time.perf_counter()
         os.close(res_w)
         os.close(cmd_r)
         self.child = (pid, cmd_w)
@@ -207,6 +210,7 @@ class Worker:
         if "error" in head:
             self._discard_child()
             raise RequestError("trial: " + head["error"])
+        head.update(discard_seconds=t1 - t0, fork_seconds=t2 - t1)
         return head, out
 
     def _commit(self, h):
