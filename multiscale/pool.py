@@ -38,6 +38,20 @@ def split_evenly(n_items, n_parts):
     return bounds
 
 
+def _group_alive(pgid):
+    """True while a process of the group still runs (zombies do not count)."""
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            try:
+                with open(f"/proc/{d}/stat") as f:
+                    fields = f.read().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            if int(fields[2]) == pgid and fields[0] != "Z":
+                return True
+    return False
+
+
 def _project_root():
     return os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -186,6 +200,8 @@ class RvePool:
         t0 = time.perf_counter()
         self._scatter("commit", [({}, None)] * self.n_workers)
         self.timing["commit_seconds"] += time.perf_counter() - t0
+        for p in self.procs:  # the first generation exits at its first commit: reap it
+            p.poll()
         self.timing["commits"] += 1
         self.stress, self.tangent = self._trial
         self._trial = None
@@ -244,6 +260,11 @@ class RvePool:
                 p.wait(timeout=5)
             except subprocess.TimeoutExpired:
                 pass
+        # promoted workers are not our children: wait until their groups are empty
+        deadline = time.monotonic() + 5.0
+        for p in self.procs:
+            while time.monotonic() < deadline and _group_alive(p.pid):
+                time.sleep(0.01)
 
     def __enter__(self):
         return self
