@@ -25,7 +25,7 @@ def rve100(tmp_path_factory):
     return prepare(tmp_path_factory.mktemp("rve") / "rve_100.yade.bin", 100)
 
 
-def worker_pids():
-    """pids of every live rve_worker process on the machine."""
-    out = subprocess.run(["pgrep", "-f", "yade_scripts.rve_worker"], capture_output=True, text=True).stdout
-    return {int(p) for p in out.split()}
+def alive_groups(pgids):
+    """Those of the given process groups (one per worker) that still hold a live process."""
+    from multiscale.pool import _group_alive
+    return {g for g in pgids if _group_alive(g)}

@@ -10,7 +10,7 @@ import time
 import numpy as np
 import pytest
 
-from conftest import ROOT, worker_pids
+from conftest import ROOT, alive_groups
 from multiscale import protocol
 from multiscale.pool import RvePool, WorkerError
 
@@ -142,39 +142,38 @@ def test_micro_state_and_saved_packings(rve60, tmp_path):
 
 
 def test_no_orphans_on_exception_and_dead_worker_is_named(rve60):
-    before = worker_pids()
     with pytest.raises(ZeroDivisionError):
         with RvePool(rve60, 2, workers=2) as pool:
             pool.evaluate(np.tile(STEP, (2, 1)))
             pool.commit()
+            pool.evaluate(np.tile(STEP, (2, 1)))  # a pending trial child too
+            groups = [p.pid for p in pool.procs]
+            assert alive_groups(groups) == set(groups)
             1 / 0
-    time.sleep(0.2)
-    assert worker_pids() - before == set()
+    assert alive_groups(groups) == set()
     with RvePool(rve60, 4, workers=2) as pool:
+        groups = [p.pid for p in pool.procs]
         os.killpg(pool.procs[1].pid, signal.SIGKILL)
         with pytest.raises(WorkerError, match=r"RVE worker 1 \(pid \d+, RVEs 2\.\.3\) died"):
             pool.evaluate(np.tile(STEP, (4, 1)))
-    time.sleep(0.2)
-    assert worker_pids() - before == set()
+    assert alive_groups(groups) == set()
 
 
 def test_ctrl_c_leaves_no_orphans(rve60):
-    before = worker_pids()
     code = textwrap.dedent(f"""
         import numpy as np, sys
         from multiscale.pool import RvePool
         with RvePool({rve60!r}, 4, workers=2) as pool:
-            print("ready", flush=True)
+            print(*[p.pid for p in pool.procs], flush=True)
             while True:
                 pool.evaluate(np.tile([0, -1e-3, 0], (4, 1)))
                 pool.commit()
     """)
     proc = subprocess.Popen([sys.executable, "-c", code], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    assert proc.stdout.readline().strip() == "ready"
+    groups = [int(g) for g in proc.stdout.readline().split()]
     time.sleep(0.5)
-    assert worker_pids() - before, "workers should be running"
+    assert alive_groups(groups) == set(groups)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=30)
     assert "KeyboardInterrupt" in err
-    time.sleep(0.3)
-    assert worker_pids() - before == set()
+    assert alive_groups(groups) == set()

@@ -1,0 +1,140 @@
+"""Command line: ``python -m multiscale run CASE.toml [--set section.key=value ...] [--out DIR]
+[--workers N] [--resume DIR]``; builds model, material and output from a case and runs it.
+
+Exit codes: 0 done, 1 a load step did not converge (results so far are valid), 2 a case error.
+"""
+import argparse
+import dataclasses
+import logging
+import os
+import sys
+import time
+
+from multiscale import cases, solver
+from multiscale.cases import CaseError
+
+log = logging.getLogger("multiscale")
+
+# On --resume these may differ from the run's case.toml; anything else would change the history.
+RESUME_MAY_CHANGE = ("loading.target_axial_strain", "loading.steps", "material.workers")
+
+
+def build_model(case):
+    from multiscale import fem
+    g = case.geometry
+    if g.mesh_file:
+        if not os.path.isfile(g.mesh_file):
+            raise CaseError(f"geometry.mesh_file: file not found: {g.mesh_file}")
+        try:
+            msh = fem.read_mesh(g.mesh_file)
+        except (RuntimeError, ValueError) as exc:
+            raise CaseError(f"geometry.mesh_file: {exc}") from exc
+    else:
+        msh = fem.create_rectangle(g.width, g.height, g.nx, g.ny)
+    try:
+        return fem.Model(msh, case.boundary.platens, case.boundary.confining_pressure)
+    except ValueError as exc:  # e.g. no bottom-centre node for smooth platens
+        raise CaseError(f"geometry: {exc}") from exc
+
+
+def build_material(case, n_points):
+    """The material from the case: linear elastic starts at the isotropic confining stress;
+    the RVE pool loads its packing (already consolidated at the confining pressure)."""
+    m = case.material
+    if m.type == "linear_elastic":
+        from multiscale.material import LinearElastic
+        p = case.boundary.confining_pressure
+        return LinearElastic(n_points, m.young, m.poisson, initial_stress=(-p, -p, 0.0))
+    if not os.path.isfile(m.packing):
+        raise CaseError(f"material.packing: file not found: {m.packing}")
+    from multiscale.pool import RvePool
+    return RvePool(m.packing, n_points, workers=m.workers or None, dem_steps_per_strain=m.dem_steps_per_strain,
+                   min_dem_steps=m.min_dem_steps)
+
+
+def run_case(case, out_dir, resume=False, material=None, console=True):
+    """Run (or, with resume, continue from out_dir/checkpoint) a case into out_dir; returns the
+    final solver.State. A material passed in is used instead of build_material and not closed."""
+    from multiscale.output import RunOutput, remove_logging, setup_logging
+    os.makedirs(out_dir, exist_ok=True)
+    handlers = setup_logging(out_dir, console)
+    own_material = material is None
+    output = None
+    try:
+        model = build_model(case)
+        if own_material:
+            material = build_material(case, model.n_points)
+        checkpoint_dir = os.path.join(out_dir, "checkpoint")
+        state = None
+        if resume:
+            path = solver.latest_checkpoint(checkpoint_dir)
+            if path is None:
+                raise CaseError(f"--resume: no checkpoint in {checkpoint_dir}")
+            state = solver.load_checkpoint(path, model, material)
+            log.info("resuming from %s (step %d, axial strain %.5f)", path, state.step, state.axial_strain)
+        output = RunOutput(out_dir, case, cases.to_toml(case), model, None if state is None else state.step)
+        lo = case.loading
+        log.info("run %s: %d Gauss points, platens %s, confining %g Pa, increment %g, target %g",
+                 out_dir, model.n_points, case.boundary.platens, case.boundary.confining_pressure,
+                 lo.axial_strain_increment, lo.target_axial_strain)
+        return solver.run(model, material, solver.NewtonSettings(**dataclasses.asdict(case.newton)),
+                          lo.axial_strain_increment, target_strain=lo.target_axial_strain,
+                          n_steps=lo.steps or None, state=state, on_step=output.write_step,
+                          on_iteration=output.log_iteration, checkpoint_dir=checkpoint_dir,
+                          checkpoint_every=case.output.checkpoint_every)
+    finally:
+        if output is not None:
+            output.close()
+        if own_material and material is not None:
+            material.close()
+        remove_logging(handlers)
+
+
+def _cmd_run(args):
+    case = cases.load(args.case, args.set)
+    if args.workers is not None:
+        if args.workers < 0:
+            raise CaseError(f"--workers must be >= 0, got {args.workers}")
+        case = dataclasses.replace(case, material=dataclasses.replace(case.material, workers=args.workers))
+    if args.resume:
+        out = args.resume
+        previous = os.path.join(out, "case.toml")
+        if not os.path.isfile(previous):
+            raise CaseError(f"--resume: {previous} not found")
+        changed = [k for k in cases.differences(case, cases.load(previous)) if k not in RESUME_MAY_CHANGE]
+        if changed:
+            raise CaseError(f"--resume: the case differs from {previous} in {', '.join(changed)} "
+                            f"(only {', '.join(RESUME_MAY_CHANGE)} may change)")
+    else:
+        stem = os.path.splitext(os.path.basename(args.case))[0]
+        out = args.out or os.path.join("runs", f"{stem}-{time.strftime('%Y%m%d-%H%M%S')}")
+        if os.path.isdir(out) and os.listdir(out):
+            raise CaseError(f"--out {out} exists and is not empty (use --resume {out} to continue it)")
+    run_case(case, out, resume=bool(args.resume))
+    return 0
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(prog="python -m multiscale", description="FEMxDEM multiscale simulator")
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("run", help="run a case file")
+    p.add_argument("case", help="TOML case file")
+    p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                   help="override a case value (TOML syntax; bare words are strings)")
+    p.add_argument("--out", help="run folder (default runs/<case>-<time>)")
+    p.add_argument("--workers", type=int, help="RVE worker processes (0 = number of cores)")
+    p.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its last checkpoint")
+    p.set_defaults(func=_cmd_run)
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except CaseError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except solver.ConvergenceError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

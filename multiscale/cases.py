@@ -1,0 +1,235 @@
+"""TOML case files -> validated, frozen dataclasses (and back to TOML).
+
+Every parameter has one definition here: its section, type, default and range.
+Relative paths (material.packing, geometry.mesh_file) are resolved against the
+current working directory (run from the project root); the resolved case written
+into a run folder holds absolute paths.
+"""
+import dataclasses
+import json
+import math
+import os
+import tomllib
+
+
+class CaseError(ValueError):
+    """A case file or override that is not valid; the message names the key."""
+
+
+def _f(default, lo=None, hi=None, lo_open=False):
+    return dict(default=default, metadata=dict(kind=float, lo=lo, hi=hi, lo_open=lo_open))
+
+
+def _i(default, lo=None):
+    return dict(default=default, metadata=dict(kind=int, lo=lo))
+
+
+def _s(default, choices=None):
+    return dict(default=default, metadata=dict(kind=str, choices=choices))
+
+
+def field(spec):
+    return dataclasses.field(default=spec["default"], metadata=spec["metadata"])
+
+
+@dataclasses.dataclass(frozen=True)
+class Geometry:
+    width: float = field(_f(0.05, lo=0, lo_open=True))
+    height: float = field(_f(0.1, lo=0, lo_open=True))
+    nx: int = field(_i(8, lo=1))
+    ny: int = field(_i(16, lo=1))
+    mesh_file: str = field(_s(""))  # gmsh .msh; when given, width/height/nx/ny are unused
+
+
+@dataclasses.dataclass(frozen=True)
+class Boundary:
+    platens: str = field(_s("smooth", ("smooth", "rough")))
+    confining_pressure: float = field(_f(1e5, lo=0))  # Pa, positive = compression
+
+
+@dataclasses.dataclass(frozen=True)
+class Loading:
+    axial_strain_increment: float = field(_f(1e-3, lo=0, hi=0.5, lo_open=True))
+    target_axial_strain: float = field(_f(0.1, lo=0, hi=0.9, lo_open=True))
+    steps: int = field(_i(0, lo=0))  # > 0: stop after this many steps even before the target
+
+
+@dataclasses.dataclass(frozen=True)
+class Material:
+    type: str = field(_s("rve", ("rve", "linear_elastic")))
+    packing: str = field(_s("rve/rve_400.yade.bin"))
+    dem_steps_per_strain: float = field(_f(1e5, lo=0, lo_open=True))
+    min_dem_steps: int = field(_i(2, lo=1))
+    workers: int = field(_i(0, lo=0))  # 0 = number of cores
+    young: float = field(_f(1e8, lo=0, lo_open=True))
+    poisson: float = field(_f(0.3, lo=-1, hi=0.4999, lo_open=True))
+
+
+@dataclasses.dataclass(frozen=True)
+class Newton:
+    residual_rtol: float = field(_f(1e-4, lo=0, lo_open=True))
+    displacement_rtol: float = field(_f(1e-3, lo=0, lo_open=True))
+    max_iterations: int = field(_i(15, lo=1))
+    max_cutbacks: int = field(_i(5, lo=0))
+    cutback_factor: float = field(_f(0.5, lo=0, hi=0.99, lo_open=True))
+    divergence_factor: float = field(_f(1e3, lo=1, lo_open=True))
+
+
+@dataclasses.dataclass(frozen=True)
+class Output:
+    fields_every: int = field(_i(1, lo=0))       # 0 = never
+    checkpoint_every: int = field(_i(10, lo=0))  # 0 = never
+    gauss_every: int = field(_i(1, lo=0))        # 0 = never
+
+
+@dataclasses.dataclass(frozen=True)
+class Case:
+    geometry: Geometry = Geometry()
+    boundary: Boundary = Boundary()
+    loading: Loading = Loading()
+    material: Material = Material()
+    newton: Newton = Newton()
+    output: Output = Output()
+
+
+SECTIONS = {f.name: f.type for f in dataclasses.fields(Case)}
+
+
+def _check(section, f, value):
+    key = f"{section}.{f.name}"
+    m = f.metadata
+    kind = m["kind"]
+    if kind is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise CaseError(f"{key} must be a number, got {value!r}")
+        value = float(value)
+        if not math.isfinite(value):
+            raise CaseError(f"{key} must be finite, got {value!r}")
+        lo, hi = m["lo"], m["hi"]
+        if lo is not None and (value <= lo if m["lo_open"] else value < lo):
+            raise CaseError(f"{key} must be {'>' if m['lo_open'] else '>='} {lo:g}, got {value:g}")
+        if hi is not None and value > hi:
+            raise CaseError(f"{key} must be <= {hi:g}, got {value:g}")
+    elif kind is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise CaseError(f"{key} must be an integer{_lo(m)}, got {value!r}")
+        if m["lo"] is not None and value < m["lo"]:
+            raise CaseError(f"{key} must be an integer{_lo(m)}, got {value!r}")
+    else:
+        if not isinstance(value, str):
+            raise CaseError(f"{key} must be a string, got {value!r}")
+        if m["choices"] and value not in m["choices"]:
+            raise CaseError(f"{key} must be one of {', '.join(map(repr, m['choices']))}, got {value!r}")
+    return value
+
+
+def _lo(m):
+    return f" >= {m['lo']}" if m["lo"] is not None else ""
+
+
+def from_dict(data):
+    """Nested dict (as from tomllib) -> Case; raises CaseError naming the offending key."""
+    if not isinstance(data, dict):
+        raise CaseError("a case must be a table of sections")
+    sections = {}
+    for name, table in data.items():
+        if name not in SECTIONS:
+            raise CaseError(f"unknown section [{name}] (known: {', '.join(SECTIONS)})")
+        if not isinstance(table, dict):
+            raise CaseError(f"{name} must be a section ([{name}]), got {table!r}")
+        fields = {f.name: f for f in dataclasses.fields(SECTIONS[name])}
+        values = {}
+        for key, value in table.items():
+            if key not in fields:
+                raise CaseError(f"unknown key {name}.{key} (known: {', '.join(fields)})")
+            values[key] = _check(name, fields[key], value)
+        sections[name] = SECTIONS[name](**values)
+    case = Case(**sections)
+    _cross_check(case)
+    return case
+
+
+def _cross_check(case):
+    if case.geometry.mesh_file == "" and case.boundary.platens == "smooth" and case.geometry.nx % 2:
+        raise CaseError(f"geometry.nx must be even with smooth platens (the bottom-centre node "
+                        f"is fixed in x), got {case.geometry.nx}")
+    if case.loading.axial_strain_increment > case.loading.target_axial_strain:
+        raise CaseError("loading.axial_strain_increment must be <= loading.target_axial_strain, got "
+                        f"{case.loading.axial_strain_increment:g} > {case.loading.target_axial_strain:g}")
+
+
+def parse_override(text):
+    """'section.key=value' -> (section, key, value); value parsed as TOML, else a bare string."""
+    if "=" not in text or "." not in text.split("=", 1)[0]:
+        raise CaseError(f"--set expects section.key=value, got {text!r}")
+    path, raw = text.split("=", 1)
+    section, key = path.strip().split(".", 1)
+    try:
+        value = tomllib.loads(f"v = {raw.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw.strip()
+    return section, key, value
+
+
+def load(path, overrides=()):
+    """Read a TOML case file, apply 'section.key=value' overrides, validate, resolve paths."""
+    try:
+        with open(path, "rb") as fh:
+            data = tomllib.load(fh)
+    except OSError as exc:
+        raise CaseError(f"cannot read case file {path}: {exc.strerror}") from exc
+    except tomllib.TOMLDecodeError as exc:
+        raise CaseError(f"{path}: invalid TOML: {exc}") from exc
+    return resolve_paths(from_dict(apply_overrides(data, overrides)))
+
+
+def apply_overrides(data, overrides):
+    data = {k: dict(v) if isinstance(v, dict) else v for k, v in data.items()}
+    for text in overrides:
+        section, key, value = parse_override(text)
+        table = data.setdefault(section, {})
+        if not isinstance(table, dict):
+            raise CaseError(f"{section} must be a section")
+        table[key] = value
+    return data
+
+
+def resolve_paths(case):
+    def absolute(p):
+        return os.path.abspath(p) if p else p
+    return dataclasses.replace(
+        case,
+        geometry=dataclasses.replace(case.geometry, mesh_file=absolute(case.geometry.mesh_file)),
+        material=dataclasses.replace(case.material, packing=absolute(case.material.packing)))
+
+
+def to_dict(case):
+    return dataclasses.asdict(case)
+
+
+def _toml_value(v):
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        return repr(v) if math.isfinite(v) else ("nan" if v != v else ("inf" if v > 0 else "-inf"))
+    if isinstance(v, str):
+        return json.dumps(v)  # JSON string escapes are valid TOML basic-string escapes
+    raise TypeError(f"cannot write {v!r} as TOML")
+
+
+def to_toml(case):
+    """The case as TOML text that ``tomllib`` reads back to the same Case."""
+    lines = []
+    for section, table in to_dict(case).items():
+        lines.append(f"[{section}]")
+        lines += [f"{k} = {_toml_value(v)}" for k, v in table.items()]
+        lines.append("")
+    return "\n".join(lines)
+
+
+def differences(a, b):
+    """Keys ('section.key') whose values differ between two cases."""
+    da, db = to_dict(a), to_dict(b)
+    return [f"{s}.{k}" for s in da for k in da[s] if da[s][k] != db[s][k]]

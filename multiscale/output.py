@@ -1,0 +1,161 @@
+"""Everything a run writes into its folder, step by step, without corrupting earlier results.
+
+  run.log        the "multiscale" logger (DEBUG: Newton iterations; the console gets INFO)
+  case.toml      the resolved case
+  platen.csv     one row per converged step, flushed at once
+  residuals.csv  one row per Newton iteration (step, attempt, iteration, residual, du)
+  gauss.h5       raw Gauss-point data, group step_NNNNNN per saved step (file opened per write)
+  fields*.xdmf   ParaView: displacement (CG1) and DG0 cell means of Gauss-point fields
+  checkpoint/    see solver.save_checkpoint
+A resumed run first cuts platen.csv, residuals.csv and gauss.h5 back to the checkpoint
+step (rewritten via a temporary file and an atomic rename) and writes its fields to a new
+fields_from_NNNNNN.xdmf, so each file describes one consistent history.
+"""
+import csv
+import logging
+import os
+
+import h5py
+import numpy as np
+
+from multiscale.material import mean_and_deviatoric
+from multiscale.solver import RECORD_FIELDS, shear_strain
+
+RESIDUAL_FIELDS = ("step", "attempt", "iteration", "residual", "du")
+LOG_FORMAT = "%(asctime)s %(levelname)s %(message)s"
+
+
+def setup_logging(directory, console=True):
+    """Attach run.log (and the console) to the "multiscale" logger; returns the handlers."""
+    logger = logging.getLogger("multiscale")
+    logger.setLevel(logging.DEBUG)
+    logger.propagate = False  # dolfinx/ffcx may configure the root logger; print once
+    fh = logging.FileHandler(os.path.join(directory, "run.log"))
+    fh.setLevel(logging.DEBUG)
+    fh.setFormatter(logging.Formatter(LOG_FORMAT))
+    handlers = [fh]
+    if console:
+        ch = logging.StreamHandler()
+        ch.setLevel(logging.INFO)
+        ch.setFormatter(logging.Formatter("%(message)s"))
+        handlers.append(ch)
+    for h in handlers:
+        logger.addHandler(h)
+    return handlers
+
+
+def remove_logging(handlers):
+    logger = logging.getLogger("multiscale")
+    for h in handlers:
+        logger.removeHandler(h)
+        h.close()
+    if not logger.handlers:
+        logger.propagate = True
+
+
+def gauss_fields(stress, strain, micro):
+    """Scalar Gauss-point fields for ParaView, name -> (n,)."""
+    p, q = mean_and_deviatoric(stress)
+    out = {"shear_strain": shear_strain(strain), "p": p, "q": q}
+    for name, a in micro.items():
+        a = np.asarray(a, dtype=float)
+        if name == "fabric" and a.ndim == 2 and a.shape[1] == 3:
+            # (F1 - F2) / (F1 + F2) of the 2D fabric tensor: 0 isotropic, normalisation-free
+            fp, fq = mean_and_deviatoric(a)
+            out["fabric_anisotropy"] = np.divide(fq, fp, out=np.zeros_like(fq), where=fp != 0)
+        elif a.ndim == 1:
+            out[name] = a
+        elif a.ndim == 2:
+            for j in range(a.shape[1]):
+                out[f"{name}_{j}"] = a[:, j]
+    return out
+
+
+def _truncate_csv(path, fields, last_step):
+    if not os.path.exists(path):
+        return
+    with open(path, newline="") as fh:
+        rows = [r for r in csv.DictReader(fh) if int(r["step"]) <= last_step]
+    tmp = path + ".tmp"
+    with open(tmp, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=fields)
+        w.writeheader()
+        w.writerows(rows)
+    os.replace(tmp, path)
+
+
+class RunOutput:
+    """Per-step writers for one run folder (see the module docstring)."""
+
+    def __init__(self, directory, case, case_toml, model, resume_step=None, write_fields=True):
+        self.dir = directory
+        self.case = case
+        self.model = model
+        os.makedirs(directory, exist_ok=True)
+        self.platen_path = os.path.join(directory, "platen.csv")
+        self.residual_path = os.path.join(directory, "residuals.csv")
+        self.gauss_path = os.path.join(directory, "gauss.h5")
+        tmp = os.path.join(directory, "case.toml.tmp")
+        with open(tmp, "w") as fh:
+            fh.write(case_toml)
+        os.replace(tmp, os.path.join(directory, "case.toml"))
+        if resume_step is None:
+            for path, fields in ((self.platen_path, RECORD_FIELDS), (self.residual_path, RESIDUAL_FIELDS)):
+                with open(path, "w", newline="") as fh:
+                    csv.writer(fh).writerow(fields)
+            xdmf = "fields.xdmf"
+        else:
+            _truncate_csv(self.platen_path, RECORD_FIELDS, resume_step)
+            _truncate_csv(self.residual_path, RESIDUAL_FIELDS, resume_step)
+            if os.path.exists(self.gauss_path):
+                with h5py.File(self.gauss_path, "a") as h5:
+                    for name in list(h5):
+                        if int(name.split("_")[1]) > resume_step:
+                            del h5[name]
+            xdmf = f"fields_from_{resume_step:06d}.xdmf"
+        self.fields = None
+        if write_fields and case.output.fields_every:
+            from multiscale.fem import FieldWriter
+            self.fields = FieldWriter(model, os.path.join(directory, xdmf))
+
+    def _append(self, path, row):
+        with open(path, "a", newline="") as fh:
+            csv.writer(fh).writerow(row)
+            fh.flush()
+
+    def log_iteration(self, step, attempt, iteration, residual, du):
+        self._append(self.residual_path, [step, attempt, iteration, repr(float(residual)), repr(float(du))])
+
+    def write_step(self, model, material, state, record, stress):
+        self._append(self.platen_path, [record[k] for k in RECORD_FIELDS])
+        out = self.case.output
+        step = state.step
+        want_gauss = out.gauss_every and step % out.gauss_every == 0
+        want_fields = self.fields is not None and step % out.fields_every == 0
+        if not (want_gauss or want_fields):
+            return
+        micro = material.micro_state()
+        if want_gauss:
+            self._write_gauss(model, state, stress, micro)
+        if want_fields:
+            self.fields.write(state.axial_strain, gauss_fields(stress, state.strain, micro))
+
+    def _write_gauss(self, model, state, stress, micro):
+        name = f"step_{state.step:06d}"
+        with h5py.File(self.gauss_path, "a") as h5:
+            if name in h5:
+                del h5[name]
+            g = h5.create_group(name)
+            g.attrs["step"] = state.step
+            g.attrs["axial_strain"] = state.axial_strain
+            g["coordinates"] = model.gauss_coordinates()
+            g["stress"] = stress
+            g["strain"] = state.strain
+            g["shear_strain"] = shear_strain(state.strain)
+            for k, a in micro.items():
+                g[k] = np.asarray(a)
+
+    def close(self):
+        if self.fields is not None:
+            self.fields.close()
+            self.fields = None

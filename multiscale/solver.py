@@ -1,0 +1,233 @@
+"""Load stepping and Newton iterations of the biaxial test, with cut-backs and checkpoints.
+
+One load step prescribes the top-platen increment u_y = -h * H0 (h the axial-strain
+increment, H0 the initial height) and iterates from the last converged state:
+evaluate the material at the Gauss-point strain increments of the accumulated du,
+assemble, solve the correction. A step is accepted only when it converged with
+finite material data; otherwise nothing is committed or moved, and the increment
+is cut and retried. All state lives in numpy arrays in ``State``.
+"""
+import dataclasses
+import logging
+import os
+import shutil
+import time
+
+import numpy as np
+
+from multiscale.material import mandel_to_tensor
+
+log = logging.getLogger("multiscale")
+
+RECORD_FIELDS = ("step", "axial_strain", "platen_stress", "lateral_stress", "newton_iterations",
+                 "cutbacks", "residual", "dem_steps_total", "wall_time_s")
+
+
+class ConvergenceError(RuntimeError):
+    """A load step failed even after all allowed cut-backs."""
+
+
+@dataclasses.dataclass(frozen=True)
+class NewtonSettings:
+    residual_rtol: float = 1e-4
+    displacement_rtol: float = 1e-3
+    max_iterations: int = 15
+    max_cutbacks: int = 5
+    cutback_factor: float = 0.5
+    divergence_factor: float = 1e3
+
+
+@dataclasses.dataclass
+class State:
+    """Everything needed to continue a run (what a checkpoint holds besides the mesh and material)."""
+    strain: np.ndarray            # accumulated total strain per Gauss point, Mandel (n, 3)
+    step_size: float              # axial-strain increment allowed for the next step
+    step: int = 0                 # converged steps so far
+    axial_strain: float = 0.0     # sum of converged increments (w.r.t. H0, compression positive)
+    records: list = dataclasses.field(default_factory=list)
+
+    @classmethod
+    def initial(cls, n_points, step_size):
+        return cls(strain=np.zeros((n_points, 3)), step_size=float(step_size))
+
+
+def shear_strain(strain):
+    """sqrt(2 dev(e):dev(e)) of 2D Mandel strains (dev with the 2D trace, as in the Escript code)."""
+    t = mandel_to_tensor(strain)
+    dev = t - 0.5 * np.trace(t, axis1=-2, axis2=-1)[..., None, None] * np.eye(2)
+    return np.sqrt(2.0 * np.einsum("...ij,...ij->...", dev, dev))
+
+
+def _dem_steps(material):
+    d = getattr(material, "diagnostics", None) or {}
+    return int(np.sum(d["dem_steps"])) if "dem_steps" in d else 0
+
+
+def newton_step(model, material, increment, settings, on_iteration=None, step=0, attempt=0):
+    """Try one load step of axial-strain increment ``increment`` from the converged state.
+
+    Returns a dict (converged, iterations, residual, dem_steps, reason, stress).
+    On success model.du holds the increment and the material's last trial is
+    the converged state (not yet committed)."""
+    model.du.x.array[:] = 0.0
+    model.set_platen_displacement(-increment * model.H0)
+    dem_steps = 0
+    reference = None
+    res = np.inf
+    for it in range(settings.max_iterations):
+        stress, tangent = material.evaluate(model.strain_increment())
+        dem_steps += _dem_steps(material)
+        if not (np.all(np.isfinite(stress)) and np.all(np.isfinite(tangent))):
+            return dict(converged=False, iterations=it + 1, residual=res, dem_steps=dem_steps,
+                        reason="material returned NaN/inf")
+        model.set_gauss(stress, tangent)
+        delta, r_free, f_int = model.newton_correction()
+        res = r_free / f_int if f_int > 0 else r_free
+        norm_du = np.linalg.norm(model.du.x.array)
+        norm_delta = np.linalg.norm(delta)
+        du_rel = norm_delta / norm_du if norm_du > 0 else (0.0 if norm_delta == 0 else np.inf)
+        log.debug("step %d attempt %d iter %d: residual %.3e du %.3e", step, attempt, it, res, du_rel)
+        if on_iteration is not None:
+            on_iteration(step, attempt, it, res, du_rel)
+        if not np.all(np.isfinite(delta)):
+            return dict(converged=False, iterations=it + 1, residual=res, dem_steps=dem_steps,
+                        reason="linear solve gave NaN/inf")
+        # du is the state the material was evaluated at; accept it when it is in
+        # balance and the next correction is negligible (no extra DEM evaluation).
+        if it > 0 and res < settings.residual_rtol and du_rel < settings.displacement_rtol:
+            return dict(converged=True, iterations=it + 1, residual=res, dem_steps=dem_steps,
+                        reason="", stress=stress)
+        # Iteration 0 is in balance before the platen moves; the first residual after
+        # the prescribed increment is the reference for divergence.
+        if it == 1:
+            reference = max(res, 1e-300)
+        elif it > 1 and res > settings.divergence_factor * reference:
+            return dict(converged=False, iterations=it + 1, residual=res, dem_steps=dem_steps,
+                        reason=f"residual diverged ({res:.3e} > {settings.divergence_factor:g} x {reference:.3e})")
+        model.du.x.array[:] -= delta
+    return dict(converged=False, iterations=settings.max_iterations, residual=res, dem_steps=dem_steps,
+                reason=f"no convergence in {settings.max_iterations} iterations (residual {res:.3e})")
+
+
+def run(model, material, settings, increment, target_strain=None, n_steps=None, state=None,
+        on_step=None, on_iteration=None, checkpoint_dir=None, checkpoint_every=0):
+    """Load-step until ``target_strain`` (axial, compression positive) or ``n_steps``
+    converged steps in total, whichever comes first. Returns the final State.
+
+    on_step(model, material, state, record, stress) is called after each converged step,
+    on_iteration(step, attempt, iteration, residual, du) after each Newton iteration."""
+    if target_strain is None and n_steps is None:
+        raise ValueError("give target_strain or n_steps")
+    if not increment > 0:
+        raise ValueError(f"increment must be > 0, got {increment}")
+    state = State.initial(model.n_points, increment) if state is None else state
+    t_start, strain_start = time.time(), state.axial_strain
+
+    def done():
+        if n_steps is not None and state.step >= n_steps:
+            return True
+        return target_strain is not None and target_strain - state.axial_strain <= 1e-9 * increment
+
+    while not done():
+        t0 = time.time()
+        step = state.step + 1
+        h = state.step_size
+        if target_strain is not None:
+            h = min(h, target_strain - state.axial_strain)
+        cutbacks, dem_steps = 0, 0
+        while True:
+            result = newton_step(model, material, h, settings, on_iteration, step, cutbacks)
+            dem_steps += result["dem_steps"]
+            if result["converged"]:
+                break
+            if cutbacks >= settings.max_cutbacks:
+                if checkpoint_dir is not None and checkpoint_every:
+                    save_checkpoint(checkpoint_dir, model, material, state)  # the last converged state
+                raise ConvergenceError(
+                    f"step {step} (axial strain {state.axial_strain:.6g} + {h:.3g}) failed after "
+                    f"{cutbacks} cut-backs: {result['reason']}; results up to step {state.step} are valid")
+            cutbacks += 1
+            log.warning("step %d: %s; cutting the increment %.3g -> %.3g (cut-back %d of %d)", step,
+                        result["reason"], h, h * settings.cutback_factor, cutbacks, settings.max_cutbacks)
+            h *= settings.cutback_factor
+
+        material.commit()
+        state.strain = state.strain + model.strain_increment()
+        model.move_mesh()
+        stress = result["stress"]
+        state.step = step
+        state.axial_strain += h
+        # Grow back (by doubling, never beyond nominal) only after a step that needed no cut.
+        state.step_size = h if cutbacks else min(2.0 * state.step_size, increment)
+        record = dict(step=step, axial_strain=state.axial_strain, platen_stress=model.platen_stress(),
+                      lateral_stress=model.lateral_stress(stress), newton_iterations=result["iterations"],
+                      cutbacks=cutbacks, residual=result["residual"], dem_steps_total=dem_steps,
+                      wall_time_s=time.time() - t0)
+        state.records.append(record)
+        if on_step is not None:
+            on_step(model, material, state, record, stress)
+        if checkpoint_dir is not None and checkpoint_every and step % checkpoint_every == 0:
+            save_checkpoint(checkpoint_dir, model, material, state)
+        elapsed = time.time() - t_start
+        eta = _eta(elapsed, state, strain_start, target_strain, n_steps)
+        log.info("step %4d  axial strain %.5f  iterations %2d  residual %.2e  cut-backs %d  "
+                 "platen %.4g Pa  elapsed %.1f s  ETA %s", step, state.axial_strain, result["iterations"],
+                 result["residual"], cutbacks, record["platen_stress"], elapsed, eta)
+    if checkpoint_dir is not None and checkpoint_every and state.step % checkpoint_every:
+        save_checkpoint(checkpoint_dir, model, material, state)
+    return state
+
+
+def _eta(elapsed, state, strain_start, target_strain, n_steps):
+    done = state.axial_strain - strain_start
+    if target_strain is not None and done > 0:
+        return f"{elapsed / done * max(target_strain - state.axial_strain, 0.0):.0f} s"
+    if n_steps is not None:
+        steps_done = len(state.records)
+        return f"{elapsed / max(steps_done, 1) * max(n_steps - state.step, 0):.0f} s"
+    return "?"
+
+
+# ---------------------------------------------------------------- checkpoints
+
+def save_checkpoint(directory, model, material, state):
+    """Write directory/step_NNNNNN atomically (temp folder, then rename); keep the two newest."""
+    os.makedirs(directory, exist_ok=True)
+    final = os.path.join(directory, f"step_{state.step:06d}")
+    if os.path.isdir(final):
+        return final  # a step index names one converged state; it is written already
+    tmp = os.path.join(directory, f".tmp_step_{state.step:06d}")
+    shutil.rmtree(tmp, ignore_errors=True)
+    os.makedirs(tmp)
+    rec = {f"record_{k}": np.array([r[k] for r in state.records]) for k in RECORD_FIELDS}
+    np.savez(os.path.join(tmp, "fem.npz"), coordinates=model.coordinates(), strain=state.strain,
+             step=state.step, axial_strain=state.axial_strain, step_size=state.step_size, **rec)
+    material.save_state(tmp)
+    os.rename(tmp, final)
+    for old in sorted(_complete_checkpoints(directory))[:-2]:
+        shutil.rmtree(os.path.join(directory, old), ignore_errors=True)
+    return final
+
+
+def _complete_checkpoints(directory):
+    if not os.path.isdir(directory):
+        return []
+    return [d for d in os.listdir(directory) if d.startswith("step_")]
+
+
+def latest_checkpoint(directory):
+    """Path of the newest complete checkpoint in directory, or None."""
+    names = sorted(_complete_checkpoints(directory))
+    return os.path.join(directory, names[-1]) if names else None
+
+
+def load_checkpoint(path, model, material):
+    """Restore mesh coordinates and the material from a checkpoint folder; return the State."""
+    with np.load(os.path.join(path, "fem.npz")) as z:
+        model.set_coordinates(z["coordinates"])
+        n = int(z["step"])
+        records = [{k: z[f"record_{k}"][i].item() for k in RECORD_FIELDS} for i in range(n)]
+        state = State(strain=z["strain"].copy(), step_size=float(z["step_size"]), step=n,
+                      axial_strain=float(z["axial_strain"]), records=records)
+    material.load_state(path)
+    return state

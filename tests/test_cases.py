@@ -1,0 +1,98 @@
+"""Case files: validation names the key, overrides, the TOML writer, the CLI's case-error exit."""
+import dataclasses
+import os
+import tomllib
+
+import pytest
+
+from multiscale import cases
+from multiscale.__main__ import main
+from multiscale.cases import CaseError
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+CASES = os.path.join(ROOT, "cases")
+
+
+def write(tmp_path, text):
+    p = tmp_path / "case.toml"
+    p.write_text(text)
+    return str(p)
+
+
+@pytest.mark.parametrize("name", ["biaxial_smooth", "biaxial_rough", "demo", "tiny_elastic"])
+def test_shipped_cases_load(name):
+    case = cases.load(os.path.join(CASES, f"{name}.toml"))
+    assert os.path.isabs(case.material.packing)
+
+
+def test_paper_cases():
+    smooth = cases.load(os.path.join(CASES, "biaxial_smooth.toml"))
+    rough = cases.load(os.path.join(CASES, "biaxial_rough.toml"))
+    assert (smooth.geometry.nx, smooth.geometry.ny) == (8, 16)
+    assert smooth.loading.target_axial_strain / smooth.loading.axial_strain_increment == pytest.approx(100)
+    assert smooth.material.packing.endswith(os.path.join("rve", "rve_400.yade.bin"))
+    assert (smooth.boundary.platens, rough.boundary.platens) == ("smooth", "rough")
+    assert cases.differences(smooth, rough) == ["boundary.platens"]
+
+
+@pytest.mark.parametrize("text, message", [
+    ("[newton]\nmax_iterations = 0\n", "newton.max_iterations must be an integer >= 1, got 0"),
+    ("[newton]\nmax_iteration = 3\n", "unknown key newton.max_iteration"),
+    ("[solver]\nx = 1\n", "unknown section [solver]"),
+    ("[geometry]\nnx = 4.0\n", "geometry.nx must be an integer"),
+    ("[geometry]\nwidth = \"wide\"\n", "geometry.width must be a number"),
+    ("[geometry]\nwidth = -1.0\n", "geometry.width must be > 0"),
+    ("[boundary]\nplatens = \"sticky\"\n", "boundary.platens must be one of"),
+    ("[material]\nworkers = true\n", "material.workers must be an integer"),
+    ("[material]\npoisson = 0.5\n", "material.poisson must be <= 0.4999"),
+    ("[geometry]\nnx = 3\n", "geometry.nx must be even with smooth platens"),
+    ("newton = 3\n", "newton must be a section"),
+])
+def test_errors_name_the_key(tmp_path, text, message):
+    with pytest.raises(CaseError) as err:
+        cases.load(write(tmp_path, text))
+    assert message in str(err.value)
+
+
+def test_defaults_and_int_to_float():
+    case = cases.from_dict({"boundary": {"confining_pressure": 200000}})
+    assert case.boundary.confining_pressure == 200000.0
+    assert isinstance(case.boundary.confining_pressure, float)
+    assert case.geometry == cases.Geometry()
+
+
+def test_overrides_are_toml_values(tmp_path):
+    path = write(tmp_path, "[geometry]\nnx = 4\n")
+    case = cases.load(path, ["geometry.nx=6", "boundary.platens=rough", "newton.residual_rtol=1e-6",
+                             'material.packing="a b.bin"'])
+    assert case.geometry.nx == 6
+    assert case.boundary.platens == "rough"
+    assert case.newton.residual_rtol == 1e-6
+    assert case.material.packing.endswith("a b.bin")
+    with pytest.raises(CaseError, match="newton.max_cutbacks must be an integer"):
+        cases.load(path, ["newton.max_cutbacks=two"])
+    with pytest.raises(CaseError, match="unknown key loading.stepz"):
+        cases.load(path, ["loading.stepz=3"])
+    with pytest.raises(CaseError, match="section.key=value"):
+        cases.load(path, ["nx=3"])
+
+
+def test_toml_writer_round_trips():
+    case = cases.load(os.path.join(CASES, "biaxial_rough.toml"), ['material.packing="we\\"ird\\\\path"'])
+    case = dataclasses.replace(case, newton=dataclasses.replace(case.newton, residual_rtol=1.25e-7))
+    text = cases.to_toml(case)
+    assert cases.from_dict(tomllib.loads(text)) == case
+
+
+def test_cli_case_error_exits_2(capsys):
+    assert main(["run", os.path.join(CASES, "tiny_elastic.toml"), "--set", "newton.max_iterations=0"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "newton.max_iterations must be an integer >= 1, got 0" in err
+    assert main(["run", os.path.join(CASES, "no_such_case.toml")]) == 2
+
+
+def test_cli_missing_packing_is_a_case_error(tmp_path, capsys):
+    out = str(tmp_path / "run")
+    assert main(["run", os.path.join(CASES, "demo.toml"), "--out", out,
+                 "--set", f"material.packing={tmp_path / 'none.yade.bin'}"]) == 2
+    assert "material.packing: file not found" in capsys.readouterr().err

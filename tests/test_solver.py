@@ -1,0 +1,164 @@
+"""Load stepping: resume equals an uninterrupted run; failed steps are cut back, logged, never accepted."""
+import csv
+import os
+import shutil
+
+import h5py
+import numpy as np
+import pytest
+
+from multiscale import cases, solver
+from multiscale.__main__ import build_model, main, run_case
+from multiscale.material import LinearElastic
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+TINY = os.path.join(ROOT, "cases", "tiny_elastic.toml")
+
+
+def tiny(*overrides):
+    return cases.load(TINY, list(overrides))
+
+
+def platen_rows(run_dir):
+    with open(os.path.join(run_dir, "platen.csv"), newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+class NanFirst:
+    """LinearElastic that returns NaN stresses for its first ``bad`` evaluations (or, with
+    after=k, for every evaluation after the first k): a step that cannot converge."""
+
+    def __init__(self, n, p, bad=0, after=None):
+        self.inner = LinearElastic(n, 1e8, 0.3, initial_stress=(-p, -p, 0.0))
+        self.bad, self.after, self.calls = bad, after, 0
+        self.diagnostics = {}
+
+    def evaluate(self, de):
+        self.calls += 1
+        s, D = self.inner.evaluate(de)
+        self.diagnostics = {"dem_steps": np.full(len(de), 3)}
+        if self.calls <= self.bad or (self.after is not None and self.calls > self.after):
+            s = np.full_like(s, np.nan)
+        return s, D
+
+    def __getattr__(self, name):
+        return getattr(self.inner, name)
+
+
+def test_resume_equals_an_uninterrupted_run(tmp_path):
+    case = tiny("loading.target_axial_strain=0.005", "output.checkpoint_every=2")
+    full, part = str(tmp_path / "full"), str(tmp_path / "part")
+    run_case(case, full, console=False)
+    # Interrupted after step 3: its last complete checkpoint is step 2, rows 1-3 are on disk.
+    run_case(tiny("loading.target_axial_strain=0.005", "output.checkpoint_every=2", "loading.steps=3"),
+             part, console=False)
+    shutil.rmtree(os.path.join(part, "checkpoint", "step_000003"))
+    os.makedirs(os.path.join(part, "checkpoint", ".tmp_step_000004"))  # a half-written checkpoint
+    assert solver.latest_checkpoint(os.path.join(part, "checkpoint")).endswith("step_000002")
+    state = run_case(case, part, resume=True, console=False)
+    assert state.step == 5 and len(state.records) == 5
+    a, b = platen_rows(full), platen_rows(part)
+    assert [r["step"] for r in b] == ["1", "2", "3", "4", "5"]
+    for ra, rb in zip(a, b):
+        for k in ("axial_strain", "platen_stress", "lateral_stress", "residual"):
+            assert float(ra[k]) == pytest.approx(float(rb[k]), rel=1e-12, abs=1e-20), k
+    with h5py.File(os.path.join(full, "gauss.h5")) as fa, h5py.File(os.path.join(part, "gauss.h5")) as fb:
+        assert sorted(fa) == sorted(fb)
+        for k in ("coordinates", "stress", "strain", "shear_strain"):
+            np.testing.assert_allclose(fb["step_000005"][k][()], fa["step_000005"][k][()], rtol=1e-12, atol=1e-20)
+    assert os.path.exists(os.path.join(part, "fields_from_000002.xdmf"))
+    with open(os.path.join(part, "run.log")) as fh:
+        assert "resuming from" in fh.read()
+
+
+def test_nan_triggers_cutbacks_shown_in_log_and_csv_then_regrowth(tmp_path):
+    case = tiny("loading.target_axial_strain=0.004")
+    model = build_model(case)
+    mat = NanFirst(model.n_points, case.boundary.confining_pressure, bad=2)
+    out = str(tmp_path / "run")
+    run_case(case, out, material=mat, console=False)
+    rows = platen_rows(out)
+    assert [int(r["cutbacks"]) for r in rows][:2] == [2, 0]
+    inc = np.diff([0.0] + [float(r["axial_strain"]) for r in rows])
+    # cut twice to 1/4, kept for the next step, then doubled back to nominal and never beyond
+    np.testing.assert_allclose(inc, [2.5e-4, 2.5e-4, 5e-4, 1e-3, 1e-3, 1e-3][:len(inc)], rtol=1e-12)
+    assert float(rows[-1]["axial_strain"]) == pytest.approx(0.004)
+    assert int(rows[0]["dem_steps_total"]) == 3 * model.n_points * 4  # 2 NaN trials + 2 good ones
+    with open(os.path.join(out, "run.log")) as fh:
+        text = fh.read()
+    assert "material returned NaN/inf; cutting the increment 0.001 -> 0.0005 (cut-back 1 of 5)" in text
+    # The NaN trials were never committed: the state is the exact elastic one.
+    np.testing.assert_allclose(mat.inner.stress[:, 0], -1e5, rtol=1e-8)
+    with open(os.path.join(out, "residuals.csv"), newline="") as fh:
+        attempts = {(r["step"], r["attempt"]) for r in csv.DictReader(fh)}
+    assert ("1", "2") in attempts
+
+
+def test_convergence_error_when_cutbacks_run_out_leaves_files_intact(tmp_path):
+    case = tiny("newton.max_cutbacks=2", "output.checkpoint_every=10")
+    model = build_model(case)
+    mat = NanFirst(model.n_points, case.boundary.confining_pressure, after=4)  # steps 1, 2 take 2 each
+    out = str(tmp_path / "run")
+    with pytest.raises(solver.ConvergenceError, match=r"step 3 .* failed after 2 cut-backs: material returned"):
+        run_case(case, out, material=mat, console=False)
+    rows = platen_rows(out)
+    assert [r["step"] for r in rows] == ["1", "2"]
+    with h5py.File(os.path.join(out, "gauss.h5")) as h5:
+        assert sorted(h5) == ["step_000001", "step_000002"]
+        assert np.all(np.isfinite(h5["step_000002"]["stress"][()]))
+    assert solver.latest_checkpoint(os.path.join(out, "checkpoint")).endswith("step_000002")
+    with open(os.path.join(out, "run.log")) as fh:
+        assert fh.read().count("cutting the increment") == 2
+    # the mesh was not moved by the failed attempts: the checkpoint is the state after two full steps
+    with np.load(os.path.join(solver.latest_checkpoint(os.path.join(out, "checkpoint")), "fem.npz")) as z:
+        assert np.ptp(z["coordinates"][:, 1]) == pytest.approx(0.1 * (1 - 2e-3), rel=1e-12)
+        assert float(z["axial_strain"]) == pytest.approx(2e-3)
+
+
+def test_cli_exit_1_on_non_convergence(tmp_path, capsys):
+    # max_iterations=1 can never converge (the first iteration only imposes the increment).
+    out = str(tmp_path / "run")
+    assert main(["run", TINY, "--out", out, "--set", "newton.max_iterations=1", "--set", "newton.max_cutbacks=1"]) == 1
+    assert "failed after 1 cut-backs" in capsys.readouterr().err
+    assert len(platen_rows(out)) == 0
+
+
+def test_cli_run_and_resume_with_longer_target(tmp_path):
+    out = str(tmp_path / "run")
+    assert main(["run", TINY, "--out", out, "--set", "loading.target_axial_strain=0.002"]) == 0
+    assert main(["run", TINY, "--out", out]) == 2  # refuses to overwrite
+    assert main(["run", TINY, "--resume", out, "--set", "geometry.nx=4"]) == 2
+    assert main(["run", TINY, "--resume", out, "--set", "loading.target_axial_strain=0.003"]) == 0
+    assert [r["step"] for r in platen_rows(out)] == ["1", "2", "3"]
+    assert cases.load(os.path.join(out, "case.toml")).loading.target_axial_strain == 0.003
+
+
+def test_shear_strain_measure():
+    # pure shear exy = g/2 in Mandel: sqrt(2 dev:dev) = sqrt(2 * 2 (g/2)^2) = g
+    g = 0.01
+    assert solver.shear_strain(np.array([[0.0, 0.0, np.sqrt(2) * g / 2]]))[0] == pytest.approx(g)
+    assert solver.shear_strain(np.array([[0.01, 0.01, 0.0]]))[0] == pytest.approx(0.0)
+    assert solver.shear_strain(np.array([[g, -g, 0.0]]))[0] == pytest.approx(2 * g)
+
+
+class WithMicro(NanFirst):
+    def micro_state(self):
+        n = self.inner.n_points
+        return {"void_ratio": np.linspace(0.2, 0.3, n), "fabric": np.tile([0.6, 0.4, 0.0], (n, 1))}
+
+
+def test_micro_state_goes_to_gauss_h5_and_xdmf(tmp_path):
+    case = tiny("loading.target_axial_strain=0.002", "output.fields_every=2")
+    model = build_model(case)
+    out = str(tmp_path / "run")
+    run_case(case, out, material=WithMicro(model.n_points, 1e5), console=False)
+    with h5py.File(os.path.join(out, "gauss.h5")) as h5:
+        g = h5["step_000002"]
+        assert g.attrs["axial_strain"] == pytest.approx(0.002)
+        np.testing.assert_allclose(g["void_ratio"][()], np.linspace(0.2, 0.3, model.n_points))
+        assert g["fabric"].shape == (model.n_points, 3) and g["coordinates"].shape == (model.n_points, 2)
+    with open(os.path.join(out, "fields.xdmf")) as fh:
+        xml = fh.read()
+    for name in ("displacement", "shear_strain", "void_ratio", "fabric_anisotropy", '"p"', '"q"'):
+        assert name in xml
+    assert xml.count('<Attribute Name="displacement"') == 1  # fields_every=2: written at step 2 only
