@@ -47,7 +47,7 @@ bench-rve: rve/rve_400.yade.bin
 	$(PY) -m bench.bench_rve --packing $< --out docs/bench_rve.json
 
 # The test suite inside a Debian 13 root (dolfinx 0.9, YADE 2025.2): proves the release we are not on.
-D13 := debian13-root
+D13 ?= /var/tmp/multiscale-debian13
 test-debian13:
 	bash bench/debian13.sh $(D13)
 

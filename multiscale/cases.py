@@ -67,9 +67,9 @@ class Material:
 
 @dataclasses.dataclass(frozen=True)
 class Newton:
-    residual_rtol: float = field(_f(1e-4, lo=0, lo_open=True))
-    displacement_rtol: float = field(_f(1e-3, lo=0, lo_open=True))
-    max_iterations: int = field(_i(15, lo=1))
+    residual_rtol: float = field(_f(5e-3, lo=0, lo_open=True))
+    displacement_rtol: float = field(_f(1e-2, lo=0, lo_open=True))
+    max_iterations: int = field(_i(30, lo=1))
     max_cutbacks: int = field(_i(5, lo=0))
     cutback_factor: float = field(_f(0.5, lo=0, hi=0.99, lo_open=True))
     divergence_factor: float = field(_f(1e3, lo=1, lo_open=True))

@@ -15,6 +15,7 @@ import time
 
 import numpy as np
 
+from multiscale.cases import Newton
 from multiscale.material import mandel_to_tensor
 
 log = logging.getLogger("multiscale")
@@ -27,14 +28,8 @@ class ConvergenceError(RuntimeError):
     """A load step failed even after all allowed cut-backs."""
 
 
-@dataclasses.dataclass(frozen=True)
-class NewtonSettings:
-    residual_rtol: float = 1e-4
-    displacement_rtol: float = 1e-3
-    max_iterations: int = 15
-    max_cutbacks: int = 5
-    cutback_factor: float = 0.5
-    divergence_factor: float = 1e3
+# one source of truth: the Newton defaults and ranges live in the case schema
+NewtonSettings = Newton
 
 
 @dataclasses.dataclass
@@ -63,8 +58,13 @@ def _dem_steps(material):
     return int(np.sum(d["dem_steps"])) if "dem_steps" in d else 0
 
 
-def newton_step(model, material, increment, settings, on_iteration=None, step=0, attempt=0):
+def newton_step(model, material, increment, settings, on_iteration=None, step=0, attempt=0, nominal=None):
     """Try one load step of axial-strain increment ``increment`` from the converged state.
+
+    The displacement criterion compares the correction with the displacement of a
+    nominal step (``nominal``, default ``increment``): the DEM's stress carries a
+    small noise floor, and measured against a cut-back's tiny increment even a
+    balanced state would never pass.
 
     Returns a dict (converged, iterations, residual, dem_steps, reason, stress).
     On success model.du holds the increment and the material's last trial is
@@ -85,6 +85,7 @@ def newton_step(model, material, increment, settings, on_iteration=None, step=0,
         res = r_free / f_int if f_int > 0 else r_free
         norm_du = np.linalg.norm(model.du.x.array)
         norm_delta = np.linalg.norm(delta)
+        norm_du *= max(1.0, (nominal or increment) / increment)
         du_rel = norm_delta / norm_du if norm_du > 0 else (0.0 if norm_delta == 0 else np.inf)
         log.debug("step %d attempt %d iter %d: residual %.3e du %.3e", step, attempt, it, res, du_rel)
         if on_iteration is not None:
@@ -136,7 +137,7 @@ def run(model, material, settings, increment, target_strain=None, n_steps=None, 
             h = min(h, target_strain - state.axial_strain)
         cutbacks, dem_steps = 0, 0
         while True:
-            result = newton_step(model, material, h, settings, on_iteration, step, cutbacks)
+            result = newton_step(model, material, h, settings, on_iteration, step, cutbacks, nominal=increment)
             dem_steps += result["dem_steps"]
             if result["converged"]:
                 break

@@ -138,7 +138,7 @@ def test_micro_state_and_saved_packings(rve60, tmp_path):
         paths = [str(tmp_path / "a.yade.bin"), str(tmp_path / "b.yade.bin")]
         pool.save_packings([0, 1], paths)
     with RvePool(paths, 2, workers=1) as again:
-        np.testing.assert_allclose(again.micro_state()["stress"], s_committed, rtol=1e-12)
+        np.testing.assert_allclose(again.stress, s_committed, rtol=1e-12)
 
 
 def test_no_orphans_on_exception_and_dead_worker_is_named(rve60):
@@ -165,9 +165,11 @@ def test_ctrl_c_leaves_no_orphans(rve60):
         from multiscale.pool import RvePool
         with RvePool({rve60!r}, 4, workers=2) as pool:
             print(*[p.pid for p in pool.procs], flush=True)
-            while True:
-                pool.evaluate(np.tile([0, -1e-3, 0], (4, 1)))
+            sign = 1
+            while True:  # back and forth, so the cell never collapses however fast YADE runs
+                pool.evaluate(np.tile([0, -1e-3 * sign, 0], (4, 1)))
                 pool.commit()
+                sign = -sign
     """)
     proc = subprocess.Popen([sys.executable, "-c", code], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     groups = [int(g) for g in proc.stdout.readline().split()]

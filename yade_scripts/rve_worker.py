@@ -134,14 +134,13 @@ class Worker:
     def _state(self, h):
         m = len(self.scenes)
         out = {"void_ratio": np.empty(m), "coordination": np.empty(m), "fabric": np.empty((m, 3)),
-               "rotation": np.empty(m), "stress": np.empty((m, 3)), "contacts": np.empty(m, dtype=np.int64)}
+               "rotation": np.empty(m), "contacts": np.empty(m, dtype=np.int64)}
         for j, idx in enumerate(self.scenes):
             O.switchToScene(idx)
             out["void_ratio"][j] = dem.void_ratio()
             out["coordination"][j], out["contacts"][j] = dem.coordination()
             out["fabric"][j] = dem.fabric_mandel()
             out["rotation"][j] = dem.mean_rotation()
-            out["stress"][j] = dem.stress()
         return {}, out
 
     def _save(self, h):
