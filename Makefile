@@ -34,14 +34,20 @@ rve: rve/rve_400.yade.bin
 rve-biaxial: rve/rve_400.yade.bin
 	$(PY) -m yade_scripts.element_test --packing $< --out runs/rve-biaxial
 
+# the demo starts afresh each time; the paper cases continue an interrupted run
 demo: rve/rve_100.yade.bin
-	$(PY) -m multiscale run cases/demo.toml --out runs/demo
+	rm -rf runs/demo
+	$(PY) -m multiscale run cases/demo.toml --out runs/demo --workers $(WORKERS)
+
+run-or-resume = if [ -f runs/$(1)/case.toml ]; then \
+	  $(PY) -m multiscale run cases/$(2).toml --resume runs/$(1) --workers $(WORKERS); \
+	else $(PY) -m multiscale run cases/$(2).toml --out runs/$(1) --workers $(WORKERS); fi
 
 biaxial-smooth: rve/rve_400.yade.bin
-	$(PY) -m multiscale run cases/biaxial_smooth.toml --out runs/biaxial-smooth
+	$(call run-or-resume,biaxial-smooth,biaxial_smooth)
 
 biaxial-rough: rve/rve_400.yade.bin
-	$(PY) -m multiscale run cases/biaxial_rough.toml --out runs/biaxial-rough
+	$(call run-or-resume,biaxial-rough,biaxial_rough)
 
 bench-rve: rve/rve_400.yade.bin
 	$(PY) -m bench.bench_rve --packing $< --out docs/bench_rve.json

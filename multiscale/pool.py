@@ -227,14 +227,14 @@ class RvePool:
         np.save(os.path.join(directory, "rve_stress.npy"), self.stress)
         np.save(os.path.join(directory, "rve_tangent.npy"), self.tangent)
 
-    @classmethod
-    def from_state(cls, directory, n_points, **kw):
-        """A pool whose RVEs start from the packings a save_state wrote."""
-        pool = cls([os.path.join(directory, f"rve_{i:05d}.yade.bin") for i in range(n_points)], n_points, **kw)
-        # keep the tangent the run had, not eq. (1) re-evaluated at load, so a resume repeats the run
-        pool.stress = np.load(os.path.join(directory, "rve_stress.npy"))
-        pool.tangent = np.load(os.path.join(directory, "rve_tangent.npy"))
-        return pool
+    def load_state(self, directory):
+        """Replace every RVE by the packing a save_state wrote (resume from a checkpoint)."""
+        paths = [os.path.join(directory, f"rve_{i:05d}.yade.bin") for i in range(self.n_points)]
+        self._scatter("load", [({"paths": paths[a:b], "replace": True}, None) for a, b in self.blocks])
+        # the tangent the run had, not eq. (1) re-evaluated at load, so a resume repeats the run
+        self.stress = np.load(os.path.join(directory, "rve_stress.npy"))
+        self.tangent = np.load(os.path.join(directory, "rve_tangent.npy"))
+        self._trial = None
 
     def close(self):
         """Stop every worker: a polite shutdown, then the process groups are killed."""

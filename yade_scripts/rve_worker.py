@@ -81,15 +81,16 @@ class Worker:
             if not os.path.isfile(p):
                 raise RequestError(f"load: packing file {p!r} does not exist")
         self._set_stepping(h)
+        if self.scenes and not (h.get("replace") and len(paths) == len(self.scenes)):
+            raise RequestError(f"load: this worker already holds {len(self.scenes)} RVEs "
+                               "(replace them with replace=true and as many paths)")
         self._discard_child()
-        if self.scenes:
-            raise RequestError("load: this worker already holds RVEs")
+        if not self.scenes:
+            self.scenes = [O.addScene() for _ in paths]
         stress, tangent = [], []
-        for p in paths:
-            idx = O.addScene()
+        for idx, p in zip(self.scenes, paths):
             O.switchToScene(idx)
             O.load(p)
-            self.scenes.append(idx)
             # Right after a frictionless consolidation no contact carries shear force,
             # and YADE's getStressAndTangent then leaves out every k_t term; eq. (1)
             # itself has them, so the committed tangent at load comes from eq. (1).
