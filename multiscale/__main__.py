@@ -49,7 +49,7 @@ def build_material(case, n_points):
         raise CaseError(f"material.packing: file not found: {m.packing}")
     from multiscale.pool import RvePool
     return RvePool(m.packing, n_points, workers=m.workers or None, dem_steps_per_strain=m.dem_steps_per_strain,
-                   min_dem_steps=m.min_dem_steps)
+                   min_dem_steps=m.min_dem_steps, trial_mode=m.trial_mode)
 
 
 def run_case(case, out_dir, resume=False, material=None, console=True):

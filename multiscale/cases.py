@@ -61,6 +61,9 @@ class Material:
     dem_steps_per_strain: float = field(_f(1e5, lo=0, lo_open=True))
     min_dem_steps: int = field(_i(2, lo=1))
     workers: int = field(_i(0, lo=0))  # 0 = number of cores
+    # rollback: every Newton trial from the converged state (exact); continue: each trial
+    # continues the previous one with only the change applied (cheaper, path-dependent)
+    trial_mode: str = field(_s("rollback", ("rollback", "continue")))
     young: float = field(_f(1e8, lo=0, lo_open=True))
     poisson: float = field(_f(0.3, lo=-1, hi=0.4999, lo_open=True))
 

@@ -11,6 +11,7 @@ A material holds ``n_points`` Gauss points, in the FEM's quadrature order.
   evaluate(dstrain)  trial from the last committed state: strain increment
                      (n, 3) -> total stress (n, 3), tangent (n, 3, 3)
   commit()           the last trial becomes the committed state
+  rollback()         drop any trial state (called at the start of every load-step attempt)
   stress, tangent    committed stress (n, 3) and tangent (n, 3, 3)
   micro_state()      dict of per-point arrays (void_ratio, coordination, ...)
   diagnostics        dict of per-point arrays from the last trial (may be empty)
@@ -96,6 +97,9 @@ class LinearElastic:
         if self._trial is None:
             raise RuntimeError("commit() before any evaluate()")
         self.stress = self._trial
+        self._trial = None
+
+    def rollback(self):
         self._trial = None
 
     def micro_state(self):

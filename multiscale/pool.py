@@ -23,6 +23,9 @@ from multiscale.material import check_strain_increment
 log = logging.getLogger("multiscale")
 
 
+TRIAL_MODES = ("rollback", "continue")
+
+
 class WorkerError(RuntimeError):
     """A worker died, timed out or reported an error."""
 
@@ -58,7 +61,13 @@ def _project_root():
 
 class RvePool:
     def __init__(self, packing, n_points, workers=None, dem_steps_per_strain=1e5, min_dem_steps=2,
-                 log=None, host="127.0.0.1", start_timeout=120.0, python=None):
+                 trial_mode="rollback", host="127.0.0.1", start_timeout=120.0, python=None):
+        """trial_mode "rollback": every trial starts from the committed state (exact);
+        "continue": a trial within a load step continues the previous one, applying only
+        the change of the increment (cheaper, path-dependent); rollback() restarts."""
+        if trial_mode not in TRIAL_MODES:
+            raise ValueError(f"trial_mode must be one of {TRIAL_MODES}, got {trial_mode!r}")
+        self.trial_mode = trial_mode
         if int(n_points) < 1:
             raise ValueError(f"n_points must be >= 1, got {n_points}")
         self.n_points = int(n_points)
@@ -183,7 +192,8 @@ class RvePool:
     def evaluate(self, dstrain):
         de = check_strain_increment(dstrain, self.n_points)
         t0 = time.perf_counter()
-        reply = self._scatter("trial", [({}, {"dstrain": de[a:b]}) for a, b in self.blocks])
+        head = {"continue": self.trial_mode == "continue"}
+        reply = self._scatter("trial", [(head, {"dstrain": de[a:b]}) for a, b in self.blocks])
         wall = time.perf_counter() - t0
         cat = {k: np.concatenate([r[1][k] for r in reply]) for k in reply[0][1]}
         self.diagnostics = {k: cat[k] for k in ("dem_steps", "unbalanced", "contacts")}
@@ -193,6 +203,12 @@ class RvePool:
         self.timing["trials"] += 1
         self._trial = (cat["stress"], cat["tangent"])
         return cat["stress"].copy(), cat["tangent"].copy()
+
+    def rollback(self):
+        """Drop the pending trial: the next evaluate starts from the committed state."""
+        if self.trial_mode == "continue":
+            self._scatter("rollback", [({}, None)] * self.n_workers)
+        self._trial = None
 
     def commit(self):
         if self._trial is None:

@@ -69,6 +69,7 @@ def newton_step(model, material, increment, settings, on_iteration=None, step=0,
     Returns a dict (converged, iterations, residual, dem_steps, reason, stress).
     On success model.du holds the increment and the material's last trial is
     the converged state (not yet committed)."""
+    material.rollback()
     model.du.x.array[:] = 0.0
     model.set_platen_displacement(-increment * model.H0)
     dem_steps = 0

@@ -179,3 +179,21 @@ def test_ctrl_c_leaves_no_orphans(rve60):
     _, err = proc.communicate(timeout=30)
     assert "KeyboardInterrupt" in err
     assert alive_groups(groups) == set()
+
+
+def test_continue_mode_applies_only_the_change(rve60):
+    a, b = np.tile(STEP, (2, 1)), np.tile(STEP * 1.2, (2, 1))
+    with RvePool(rve60, 2, workers=1, trial_mode="continue") as pool:
+        s_a, _ = pool.evaluate(a)
+        s_b, _ = pool.evaluate(b)  # continues: only 0.2 * STEP more, in few DEM steps
+        assert pool.diagnostics["dem_steps"].tolist() == [20, 20]
+        pool.rollback()
+        s_b_fresh, _ = pool.evaluate(b)  # from the committed state again
+        assert pool.diagnostics["dem_steps"].tolist() == [120, 120]
+        pool.commit()
+    with RvePool(rve60, 2, workers=1) as exact:
+        np.testing.assert_array_equal(exact.evaluate(a)[0], s_a)
+        np.testing.assert_array_equal(exact.evaluate(b)[0], s_b_fresh)
+    # monotonic split of the same increment: close to the direct one, not identical
+    assert not np.array_equal(s_b, s_b_fresh)
+    np.testing.assert_allclose(s_b, s_b_fresh, rtol=0.02)

@@ -9,7 +9,8 @@ page copies, not serialization) that reports its results through a pipe and
 then waits. Another trial kills that child and forks a fresh one from the
 committed state; a commit hands the connection to the child, which becomes
 the server, and the old process exits. Scenes are never serialized on the hot
-path. The worker's pid therefore changes at each commit; the driver tracks the
+path. A trial may instead ask the pending child to continue: it then applies
+only the change of the strain increment on top of its own trial state. The worker's pid therefore changes at each commit; the driver tracks the
 process group and the ``pid`` field of every reply.
 """
 # yade_scripts.dem comes first: it pins the thread counts before numpy loads
@@ -70,7 +71,7 @@ class Worker:
         self.scenes = []          # YADE scene index of each hosted RVE
         self.k = 1e5
         self.min_steps = 2
-        self.child = None         # (pid, command fd) of the pending trial
+        self.child = None         # (pid, command fd, result fd) of the pending trial
 
     # --- RVE operations (run in the process that holds the scenes) ---
     def _load(self, h):
@@ -162,47 +163,64 @@ class Worker:
     # --- fork-based trial / commit ---
     def _discard_child(self):
         if self.child is not None:
-            pid, cmd = self.child
+            pid, cmd, res = self.child
             self.child = None
             try:
                 os.kill(pid, signal.SIGKILL)
             except ProcessLookupError:
                 pass
             os.close(cmd)
+            os.close(res)
             os.waitpid(pid, 0)
 
-    def _trial(self, h, arrays):
-        self._set_stepping(h)
-        de = self._check_strain(arrays)
-        t0 = time.perf_counter()
-        self._discard_child()
-        res_r, res_w = os.pipe()
-        cmd_r, cmd_w = os.pipe()
-        t1 = time.perf_counter()
-        pid = os.fork()
-        if pid == 0:
-            os.close(res_r)
-            os.close(cmd_w)
+    def _child_loop(self, de, cmd_r, res_w):
+        """Body of a trial child: compute, report, then wait for commit, another trial or the end."""
+        applied = np.zeros_like(de)
+        while True:
             try:
-                head, out = self._compute_trial(de)
+                head, out = self._compute_trial(de - applied)
+                applied = de
             except Exception as exc:  # reported to the driver by the parent
                 head, out = {"error": f"{type(exc).__name__}: {exc}"}, {}
             _send_pipe(res_w, head, out)
-            os.close(res_w)
             msg = _recv_pipe(cmd_r)
-            if msg is None or msg[0].get("cmd") != "commit":
+            if msg is None or msg[0].get("cmd") not in ("commit", "continue"):
                 os._exit(0)
+            if msg[0]["cmd"] == "continue":
+                de = msg[1]["dstrain"]
+                continue
             os.close(cmd_r)
+            os.close(res_w)
             # promoted: take over the connection where the old server left it
             c = msg[0]
             self.chan.sent, self.chan.received = c["sent"], c["received"]
             raise _Promoted(c["reply_id"])
-        t2 = time.perf_counter()
-        os.close(res_w)
-        os.close(cmd_r)
-        self.child = (pid, cmd_w)
-        msg = _recv_pipe(res_r)
-        os.close(res_r)
+
+    def _trial(self, h, arrays):
+        """A trial of de (from the committed state). With continue=true and a pending
+        trial, that trial's child applies only the change of de on top of its own state
+        (cheaper, path-dependent); otherwise a fresh child forks from the committed state."""
+        self._set_stepping(h)
+        de = self._check_strain(arrays)
+        t0 = time.perf_counter()
+        if h.get("continue") and self.child is not None:
+            _send_pipe(self.child[1], {"cmd": "continue"}, {"dstrain": de})
+            t1 = t2 = time.perf_counter()
+        else:
+            self._discard_child()
+            res_r, res_w = os.pipe()
+            cmd_r, cmd_w = os.pipe()
+            t1 = time.perf_counter()
+            pid = os.fork()
+            if pid == 0:
+                os.close(res_r)
+                os.close(cmd_w)
+                self._child_loop(de, cmd_r, res_w)
+            t2 = time.perf_counter()
+            os.close(res_w)
+            os.close(cmd_r)
+            self.child = (pid, cmd_w, res_r)
+        msg = _recv_pipe(self.child[2])
         if msg is None:
             self._discard_child()
             raise RequestError("trial: the DEM computation crashed (the committed state is intact)")
@@ -216,8 +234,7 @@ class Worker:
     def _commit(self, h):
         if self.child is None:
             raise RequestError("commit: there is no trial to commit")
-        pid, cmd = self.child
-        _send_pipe(cmd, {"cmd": "commit", "sent": self.chan.sent, "received": self.chan.received,
+        _send_pipe(self.child[1], {"cmd": "commit", "sent": self.chan.sent, "received": self.chan.received,
                          "reply_id": h.get("id")}, {})
         # the child now owns the connection; this process must not touch it again
         os._exit(0)
@@ -241,6 +258,10 @@ class Worker:
             op, rid = h.get("op"), h.get("id")
             reply = {"op": "ok", "id": rid, "pid": os.getpid()}
             try:
+                if op == "rollback":  # drop the pending trial; the next one starts from the committed state
+                    self._discard_child()
+                    self.chan.send(reply)
+                    continue
                 if op == "shutdown":
                     self._discard_child()
                     self.chan.send(reply)
