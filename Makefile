@@ -8,7 +8,7 @@ SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 SEED ?= 1
 WORKERS ?= 0
 
-.PHONY: setup test demo rve rve-biaxial bench-rve biaxial-smooth biaxial-rough paper figures test-debian13 clean
+.PHONY: setup test demo rve rve-biaxial bench-rve biaxial-smooth biaxial-rough paper figures speed-accuracy test-debian13 clean
 
 setup: .venv/.installed
 
@@ -48,6 +48,13 @@ biaxial-smooth: rve/rve_400.yade.bin
 
 biaxial-rough: rve/rve_400.yade.bin
 	$(call run-or-resume,biaxial-rough,biaxial_rough)
+
+# Fig. 2, Fig. 3, band analysis and micro-scale pictures from the run folders (no re-run)
+figures: | setup
+	$(PY) -m multiscale figures --smooth runs/biaxial-smooth --rough runs/biaxial-rough --element runs/rve-biaxial --out docs/paper
+
+paper: rve rve-biaxial biaxial-smooth biaxial-rough
+	$(MAKE) figures
 
 bench-rve: rve/rve_400.yade.bin
 	$(PY) -m bench.bench_rve --packing $< --out docs/bench_rve.json

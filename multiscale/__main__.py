@@ -114,6 +114,16 @@ def _cmd_run(args):
     return 0
 
 
+def _cmd_figures(args):
+    from multiscale import report
+    summary = report.paper_figures(args.smooth, args.rough, args.element, args.out, args.nx, args.width)
+    if not any(k in summary for k in ("smooth", "rough")):
+        raise CaseError(f"figures: neither {args.smooth} nor {args.rough} holds a platen.csv")
+    print(report.describe(summary))
+    print(f"figures and summary.json in {args.out}")
+    return 0
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(prog="python -m multiscale", description="FEMxDEM multiscale simulator")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -125,6 +135,14 @@ def main(argv=None):
     p.add_argument("--workers", type=int, help="RVE worker processes (0 = number of cores)")
     p.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its last checkpoint")
     p.set_defaults(func=_cmd_run)
+    f = sub.add_parser("figures", help="the paper's figures and numbers from run folders (nothing is re-run)")
+    f.add_argument("--smooth", default="runs/biaxial-smooth", help="smooth-platen run folder")
+    f.add_argument("--rough", default="runs/biaxial-rough", help="rough-platen run folder")
+    f.add_argument("--element", default="runs/rve-biaxial", help="pure-DEM element-test folder")
+    f.add_argument("--out", default="docs/paper", help="folder for figures and summary.json")
+    f.add_argument("--nx", type=int, default=8, help="elements across the width (band width in elements)")
+    f.add_argument("--width", type=float, default=0.05, help="specimen width, m")
+    f.set_defaults(func=_cmd_figures)
     args = parser.parse_args(argv)
     try:
         return args.func(args)

@@ -35,3 +35,51 @@ def plot_element_test(csv_path, png_path):
     fig.savefig(png_path, dpi=120)
     plt.close(fig)
     return png_path
+
+
+def plot_platen_curves(curves, png_path, title="Resultant normal stress on the loading platen"):
+    """Fig. 2: curves is a list of (label, axial strain array, stress array compression-positive, Pa)."""
+    fig, ax = plt.subplots(figsize=(6, 4.5))
+    for label, e, s in curves:
+        ax.plot(100 * np.asarray(e), np.asarray(s) / 1e3, label=label)
+    ax.set_xlabel("axial strain (%)")
+    ax.set_ylabel("platen stress (kPa, compression positive)")
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(png_path, dpi=120)
+    plt.close(fig)
+    return png_path
+
+
+def plot_shear_strain(panels, png_path, label="accumulated deviatoric strain"):
+    """Fig. 3: panels is a list of (title, quads (m, 4, 2) on the deformed mesh, values (m,), bands)."""
+    from matplotlib.collections import PolyCollection
+
+    vmin = min(float(np.min(v)) for _, _, v, _ in panels)
+    vmax = max(float(np.max(v)) for _, _, v, _ in panels)
+    fig, axes = plt.subplots(1, len(panels), figsize=(3.2 * len(panels) + 1.2, 5.6), squeeze=False)
+    for ax, (title, quads, values, bands) in zip(axes[0], panels):
+        pc = PolyCollection(1e3 * quads, array=np.asarray(values), cmap="jet", edgecolors="none")
+        pc.set_clim(vmin, vmax)
+        ax.add_collection(pc)
+        ax.autoscale_view()
+        ax.set_aspect("equal")
+        ax.set_title(title, fontsize=10)
+        ax.set_xlabel("x (mm)")
+        for b in bands or []:
+            t = np.radians(b["angle_deg"])
+            n = np.array([-np.sin(t), np.cos(t)])
+            c = 1e3 * b["offset"] * n
+            d = np.array([np.cos(t), np.sin(t)])
+            seg = np.array([c - 200 * d, c + 200 * d])
+            ax.plot(seg[:, 0], seg[:, 1], "w--", lw=1)
+        lo, hi = 1e3 * quads.reshape(-1, 2).min(axis=0), 1e3 * quads.reshape(-1, 2).max(axis=0)
+        ax.set_xlim(lo[0], hi[0])
+        ax.set_ylim(lo[1], hi[1])
+    axes[0][0].set_ylabel("y (mm)")
+    fig.colorbar(pc, ax=axes[0].tolist(), label=label, shrink=0.85)
+    fig.savefig(png_path, dpi=120)
+    plt.close(fig)
+    return png_path

@@ -1,0 +1,135 @@
+"""Post-processing of run folders: Gauss-point data, shear-band detection, curve comparison.
+
+Pure numpy on what a run wrote (gauss.h5, platen.csv); nothing here imports dolfinx or YADE.
+"""
+import math
+import os
+
+import h5py
+import numpy as np
+
+from multiscale.plots import read_csv
+
+
+def load_gauss(run_dir, step=None):
+    """Gauss-point arrays of one saved step (the last by default), plus 'step' and 'axial_strain'."""
+    with h5py.File(os.path.join(run_dir, "gauss.h5"), "r") as f:
+        names = sorted(k for k in f if k.startswith("step_"))
+        if not names:
+            raise ValueError(f"{run_dir}/gauss.h5 holds no step")
+        name = names[-1] if step is None else f"step_{int(step):06d}"
+        if name not in f:
+            raise ValueError(f"{run_dir}/gauss.h5 has no {name} (has {names[0]}..{names[-1]})")
+        g = f[name]
+        out = {k: g[k][()] for k in g}
+        out.update({k: g.attrs[k] for k in g.attrs})
+    return out
+
+
+def gauss_history(run_dir, index, keys=("void_ratio", "coordination", "fabric", "shear_strain")):
+    """Evolution of chosen fields at one Gauss point over every saved step."""
+    hist = {"axial_strain": []}
+    with h5py.File(os.path.join(run_dir, "gauss.h5"), "r") as f:
+        for name in sorted(k for k in f if k.startswith("step_")):
+            g = f[name]
+            hist["axial_strain"].append(g.attrs["axial_strain"])
+            for k in keys:
+                if k in g:
+                    hist.setdefault(k, []).append(g[k][index])
+    return {k: np.array(v) for k, v in hist.items()}
+
+
+def fabric_anisotropy(fabric):
+    """(F1 - F2) / (F1 + F2) of 2D Mandel fabric tensors."""
+    f = np.atleast_2d(fabric)
+    a, b, c = f[:, 0], f[:, 1], f[:, 2] / math.sqrt(2)
+    r = np.sqrt((0.5 * (a - b)) ** 2 + c ** 2)
+    return 2 * r / (a + b)
+
+
+def cell_quads(coords, n_qp=4):
+    """One quadrilateral per Gauss point, tiling each cell: corners extrapolated from the 2x2
+    Gauss points (at +-1/sqrt3 in the reference cell, so exact for parallelograms)."""
+    pts = coords.reshape(-1, n_qp, 2)
+    quads = np.empty((pts.shape[0] * n_qp, 4, 2))
+    for c, p in enumerate(pts):
+        centre = p.mean(axis=0)
+        order = np.argsort(np.arctan2(p[:, 1] - centre[1], p[:, 0] - centre[0]))
+        corners = centre + math.sqrt(3.0) * (p[order] - centre)
+        for k in range(n_qp):
+            prev, nxt = corners[k - 1], corners[(k + 1) % n_qp]
+            quads[c * n_qp + order[k]] = [centre, 0.5 * (prev + corners[k]), corners[k], 0.5 * (corners[k] + nxt)]
+    return quads
+
+
+def shear_bands(coords, values, element_size, max_bands=3, relative_peak=0.5):
+    """Straight shear bands in a Gauss-point field (accumulated deviatoric strain), by a Hough
+    transform weighted by the excess over a threshold (midway between the median and the 95th percentile).
+
+    Returns a list of dicts: angle_deg (inclination from the horizontal, 0..180),
+    offset (m, of the line's normal), width_m, width_elements, strength (accumulator share)."""
+    v = np.asarray(values, dtype=float)
+    x = np.asarray(coords, dtype=float)
+    thr = np.median(v) + 0.5 * (np.percentile(v, 95) - np.median(v))  # robust to hot crossings
+    w = np.clip(v - thr, 0.0, None)
+    if not np.any(w > 0):
+        return []
+    thetas = np.radians(np.arange(0.0, 180.0, 1.0))
+    normals = np.stack([-np.sin(thetas), np.cos(thetas)], axis=1)  # (t, 2)
+    offsets = x @ normals.T  # (n, t)
+    h = 0.5 * element_size
+    lo = offsets.min()
+    nb = int(math.ceil((offsets.max() - lo) / h)) + 2
+    bins = ((offsets - lo) / h).astype(int)
+    rows = np.repeat(np.arange(len(thetas))[None, :], len(x), axis=0)
+    found, first, left = [], None, w.copy()
+    for _ in range(max_bands):
+        acc = np.zeros((len(thetas), nb))
+        np.add.at(acc, (rows, bins), left[:, None])
+        acc[:, 1:] += acc[:, :-1].copy()  # a band straddling two bins counts once
+        t, b = np.unravel_index(np.argmax(acc), acc.shape)
+        peak = acc[t, b]
+        if peak <= 0 or (first is not None and peak < relative_peak * first):
+            break
+        first = first or peak
+        c0 = lo + b * h
+        found.append((t, c0, peak / first))
+        left[np.abs(offsets[:, t] - c0) < 1.5 * element_size] = 0.0  # its points are explained
+    bands = []
+    dists = np.array([offsets[:, t] - c0 for t, c0, _ in found]).reshape(len(found), -1)
+    mine = np.argmin(np.abs(dists), axis=0) if found else None
+    for k, (t, c0, strength) in enumerate(found):
+        d = dists[k]
+        near = (mine == k) & (np.abs(d) < 3 * element_size) & (w > 0)
+        width = math.sqrt(12.0 * np.sum(w[near] * d[near] ** 2) / np.sum(w[near])) if near.any() else 0.0
+        bands.append({"angle_deg": float(np.degrees(thetas[t])), "offset": float(c0), "width_m": width,
+                      "width_elements": width / element_size, "strength": float(strength)})
+    return bands
+
+
+def inclination_from_horizontal(angle_deg):
+    """A band direction (0..180 deg) as its acute inclination to the horizontal (minor stress) axis."""
+    a = angle_deg % 180.0
+    return a if a <= 90 else 180.0 - a
+
+
+def band_predictions(phi_deg, psi_deg):
+    """Classical shear-band inclinations (from the minor principal stress direction)."""
+    return {"mohr_coulomb": 45 + phi_deg / 2, "roscoe": 45 + psi_deg / 2, "arthur": 45 + (phi_deg + psi_deg) / 4}
+
+
+def platen_curve(run_dir):
+    """(axial strain, platen stress compression-positive) of a run, starting at the origin state."""
+    d = read_csv(os.path.join(run_dir, "platen.csv"))
+    return np.asarray(d["axial_strain"]), -np.asarray(d["platen_stress"])
+
+
+def curve_errors(ref, other):
+    """Relative L2 error of other's stress-strain curve against ref's over ref's strain range
+    (other interpolated), and the relative peak-stress error."""
+    (ex, sx), (eo, so) = ref, other
+    upto = min(ex.max(), eo.max())
+    grid = ex[ex <= upto + 1e-12]
+    a, b = np.interp(grid, ex, sx), np.interp(grid, eo, so)
+    l2 = float(np.sqrt(np.mean((b - a) ** 2)) / np.sqrt(np.mean(a ** 2)))
+    return {"l2": l2, "peak": float(so.max() / sx.max() - 1.0), "strain_range": float(upto)}

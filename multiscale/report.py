@@ -1,0 +1,125 @@
+"""The paper's figures and numbers from run folders (make figures): no simulation is re-run.
+
+  fig2_platen_stress.png   platen stress vs axial strain: smooth, rough, pure-DEM element test
+  fig3_shear_strain.png    accumulated deviatoric strain on the deformed meshes, side by side
+  micro_<case>.png         void ratio, coordination, fabric anisotropy at a Gauss point in and
+                           out of the band; packing_<case>_{in,out}.png their final packings
+  platen_curves.csv        the curves of Fig. 2 (small)
+  summary.json             peak and final stresses, bands and their predicted inclinations
+"""
+import csv
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+
+from multiscale import analysis, plots
+
+
+def _final_checkpoint(run_dir):
+    d = os.path.join(run_dir, "checkpoint")
+    steps = sorted(s for s in os.listdir(d) if s.startswith("step_")) if os.path.isdir(d) else []
+    return os.path.join(d, steps[-1]) if steps else None
+
+
+def case_summary(run_dir, nx, width):
+    e, s = analysis.platen_curve(run_dir)
+    g = analysis.load_gauss(run_dir)
+    bands = analysis.shear_bands(g["coordinates"], g["shear_strain"], width / nx)
+    rec = plots.read_csv(os.path.join(run_dir, "platen.csv"))
+    return {
+        "run": run_dir, "steps": int(len(e)), "final_axial_strain": float(e[-1]),
+        "peak_stress": float(s.max()), "peak_axial_strain": float(e[np.argmax(s)]),
+        "final_stress": float(s[-1]), "initial_stiffness": float(s[0] - 1e5) / float(e[0]) if len(e) else None,
+        "newton_iterations_mean": float(np.mean(rec["newton_iterations"])),
+        "newton_iterations_max": int(np.max(rec["newton_iterations"])),
+        "cutbacks_total": int(np.sum(rec["cutbacks"])), "wall_time_s": float(np.sum(rec["wall_time_s"])),
+        "dem_steps_total": int(np.sum(rec["dem_steps_total"])),
+        "bands": [dict(b, inclination_deg=analysis.inclination_from_horizontal(b["angle_deg"])) for b in bands],
+        "shear_strain_max": float(g["shear_strain"].max()), "gauss": g,
+    }
+
+
+def micro_figures(name, run_dir, gauss, out):
+    """Evolution in/out of the band and the two final packings (drawn by YADE in a subprocess)."""
+    inside, outside = int(np.argmax(gauss["shear_strain"])), int(np.argmin(gauss["shear_strain"]))
+    hist = {k: analysis.gauss_history(run_dir, i) for k, i in (("in band", inside), ("outside", outside))}
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(1, 3, figsize=(12, 3.6))
+    for label, h in hist.items():
+        x = 100 * h["axial_strain"]
+        axes[0].plot(x, h["void_ratio"], label=label)
+        axes[1].plot(x, h["coordination"], label=label)
+        axes[2].plot(x, analysis.fabric_anisotropy(h["fabric"]), label=label)
+    for ax, t in zip(axes, ("void ratio", "coordination number", "fabric anisotropy (F1-F2)/(F1+F2)")):
+        ax.set_xlabel("axial strain (%)")
+        ax.set_ylabel(t)
+        ax.grid(alpha=0.3)
+    axes[0].legend()
+    fig.suptitle(f"{name}: Gauss point {inside} (largest shear strain) and {outside} (smallest)")
+    fig.tight_layout()
+    fig.savefig(os.path.join(out, f"micro_{name}.png"), dpi=110)
+    plt.close(fig)
+    ck = _final_checkpoint(run_dir)
+    pictures = []
+    if ck:
+        for tag, i in (("in", inside), ("out", outside)):
+            png = os.path.join(out, f"packing_{name}_{tag}.png")
+            subprocess.run([sys.executable, "-m", "yade_scripts.draw_packing", os.path.join(ck, f"rve_{i:05d}.yade.bin"),
+                            png, "--title", f"{name}: Gauss point {i} ({tag}side the band), final state"], check=True)
+            pictures.append(png)
+    return {"inside": inside, "outside": outside, "pictures": pictures}
+
+
+def paper_figures(smooth, rough, element, out, nx=8, width=0.05):
+    os.makedirs(out, exist_ok=True)
+    runs = {k: v for k, v in (("smooth", smooth), ("rough", rough)) if v and os.path.isfile(os.path.join(v, "platen.csv"))}
+    summary = {name: case_summary(d, nx, width) for name, d in runs.items()}
+    curves = [(f"FEMxDEM, {n} platens", *analysis.platen_curve(d)) for n, d in runs.items()]
+    el_csv = os.path.join(element, "element_test.csv") if element else None
+    if el_csv and os.path.isfile(el_csv):
+        d = plots.read_csv(el_csv)
+        curves.append(("pure DEM element test", d["axial_strain"], -d["axial_stress"]))
+        summary["element_test"] = json.load(open(os.path.join(element, "element_test.json")))
+        phi = summary["element_test"]["peak_friction_angle_deg"]
+        psi = summary["element_test"]["max_dilatancy_angle_deg"]
+        summary["band_predictions_deg"] = analysis.band_predictions(phi, psi)
+    plots.plot_platen_curves(curves, os.path.join(out, "fig2_platen_stress.png"))
+    with open(os.path.join(out, "platen_curves.csv"), "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["curve", "axial_strain", "platen_stress_kpa"])
+        for label, e, s in curves:
+            for a, b in zip(e, s):
+                w.writerow([label, f"{a:.6g}", f"{b / 1e3:.5g}"])
+    panels = []
+    for name, s in summary.items():
+        if name in runs:
+            g = s.pop("gauss")
+            panels.append((f"{name} platens, axial strain {100 * s['final_axial_strain']:.1f} %",
+                           analysis.cell_quads(g["coordinates"]), g["shear_strain"], s["bands"]))
+            s["micro"] = micro_figures(name, runs[name], g, out)
+    if panels:
+        plots.plot_shear_strain(panels, os.path.join(out, "fig3_shear_strain.png"))
+    with open(os.path.join(out, "summary.json"), "w") as f:
+        json.dump(summary, f, indent=2, default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o))
+    return summary
+
+
+def describe(summary):
+    """One line per case, for the console."""
+    lines = []
+    for name in ("smooth", "rough"):
+        s = summary.get(name)
+        if not s:
+            continue
+        bands = ", ".join(f"{b['inclination_deg']:.0f} deg ({b['width_m'] * 1e3:.0f} mm)" for b in s["bands"]) or "none"
+        lines.append(f"{name}: peak {s['peak_stress'] / 1e3:.0f} kPa at {100 * s['peak_axial_strain']:.1f} %, "
+                     f"{s['final_stress'] / 1e3:.0f} kPa at {100 * s['final_axial_strain']:.1f} %; bands: {bands}; "
+                     f"Newton {s['newton_iterations_mean']:.1f} per step (max {s['newton_iterations_max']}), "
+                     f"wall {s['wall_time_s'] / 60:.1f} min")
+    if "band_predictions_deg" in summary:
+        p = summary["band_predictions_deg"]
+        lines.append("predicted inclinations: " + ", ".join(f"{k} {v:.1f} deg" for k, v in p.items()))
+    return "\n".join(lines)
