@@ -56,6 +56,9 @@ figures: | setup
 paper: rve rve-biaxial biaxial-smooth biaxial-rough
 	$(MAKE) figures
 
+speed-accuracy: rve/rve_100.yade.bin
+	$(PY) -m bench.speed_accuracy
+
 bench-rve: rve/rve_400.yade.bin
 	$(PY) -m bench.bench_rve --packing $< --out docs/bench_rve.json
 

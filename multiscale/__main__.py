@@ -48,8 +48,11 @@ def build_material(case, n_points):
     if not os.path.isfile(m.packing):
         raise CaseError(f"material.packing: file not found: {m.packing}")
     from multiscale.pool import RvePool
-    return RvePool(m.packing, n_points, workers=m.workers or None, dem_steps_per_strain=m.dem_steps_per_strain,
-                   min_dem_steps=m.min_dem_steps, trial_mode=m.trial_mode)
+    try:
+        return RvePool(m.packing, n_points, workers=m.workers or None, dem_steps_per_strain=m.dem_steps_per_strain,
+                       min_dem_steps=m.min_dem_steps, trial_mode=m.trial_mode, max_unbalanced=m.max_unbalanced)
+    except ValueError as exc:  # e.g. a packing whose time step is unstable
+        raise CaseError(f"material.packing: {exc}") from exc
 
 
 def run_case(case, out_dir, resume=False, material=None, console=True):

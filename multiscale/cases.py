@@ -64,13 +64,15 @@ class Material:
     # rollback: every Newton trial from the converged state (exact); continue: each trial
     # continues the previous one with only the change applied (cheaper, path-dependent)
     trial_mode: str = field(_s("rollback", ("rollback", "continue")))
+    # quasi-static check: largest unbalanced-force ratio an RVE may have after a trial
+    max_unbalanced: float = field(_f(0.02, lo=0, lo_open=True))
     young: float = field(_f(1e8, lo=0, lo_open=True))
     poisson: float = field(_f(0.3, lo=-1, hi=0.4999, lo_open=True))
 
 
 @dataclasses.dataclass(frozen=True)
 class Newton:
-    residual_rtol: float = field(_f(5e-3, lo=0, lo_open=True))
+    residual_rtol: float = field(_f(1e-2, lo=0, lo_open=True))
     displacement_rtol: float = field(_f(1e-2, lo=0, lo_open=True))
     max_iterations: int = field(_i(30, lo=1))
     max_cutbacks: int = field(_i(5, lo=0))

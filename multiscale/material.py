@@ -26,6 +26,11 @@ import numpy as np
 SQRT2 = math.sqrt(2.0)
 
 
+class MaterialError(RuntimeError):
+    """The material cannot give a trustworthy answer, and a smaller increment would not help
+    (e.g. RVEs far from quasi-static equilibrium): the run must stop and say what to change."""
+
+
 def tensor_to_mandel(t):
     """(..., 2, 2) symmetric tensors -> (..., 3) Mandel vectors."""
     t = np.asarray(t, dtype=float)

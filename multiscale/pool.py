@@ -18,7 +18,7 @@ import time
 import numpy as np
 
 from multiscale import protocol
-from multiscale.material import check_strain_increment
+from multiscale.material import MaterialError, check_strain_increment
 
 log = logging.getLogger("multiscale")
 
@@ -61,10 +61,16 @@ def _project_root():
 
 class RvePool:
     def __init__(self, packing, n_points, workers=None, dem_steps_per_strain=1e5, min_dem_steps=2,
-                 trial_mode="rollback", host="127.0.0.1", start_timeout=120.0, python=None):
+                 trial_mode="rollback", max_unbalanced=0.02, host="127.0.0.1", start_timeout=120.0, python=None):
         """trial_mode "rollback": every trial starts from the committed state (exact);
         "continue": a trial within a load step continues the previous one, applying only
-        the change of the increment (cheaper, path-dependent); rollback() restarts."""
+        the change of the increment (cheaper, path-dependent); rollback() restarts.
+        max_unbalanced: the quasi-static check; a trial that leaves an RVE with a larger
+        unbalanced-force ratio raises MaterialError (a smaller increment would not help:
+        the strain rate, set by dem_steps_per_strain, is the cause)."""
+        if not max_unbalanced > 0:
+            raise ValueError(f"max_unbalanced must be > 0, got {max_unbalanced}")
+        self.max_unbalanced = float(max_unbalanced)
         if trial_mode not in TRIAL_MODES:
             raise ValueError(f"trial_mode must be one of {TRIAL_MODES}, got {trial_mode!r}")
         self.trial_mode = trial_mode
@@ -103,6 +109,7 @@ class RvePool:
                                               "min_dem_steps": self.min_steps}, None) for a, b in self.blocks])
             self.stress = np.concatenate([r[1]["stress"] for r in reply])
             self.tangent = np.concatenate([r[1]["tangent"] for r in reply])
+            self._check_timestep(reply, paths)
         except BaseException:
             self.close()
             raise
@@ -188,6 +195,16 @@ class RvePool:
             raise WorkerError(f"'{op}' failed: " + "; ".join(errors))
         return replies
 
+    def _check_timestep(self, reply, paths):
+        dt = np.concatenate([r[1]["dt"] for r in reply])
+        limit = np.concatenate([r[1]["dt_limit"] for r in reply])
+        bad = np.flatnonzero(dt > limit)
+        if bad.size:
+            i = int(bad[0])
+            raise ValueError(f"RVE packing {paths[i]}: its DEM time step {dt[i]:.3g} s is above the stable limit "
+                             f"{limit[i]:.3g} s of the packing ({bad.size} RVEs affected); prepare it with a "
+                             f"smaller timestep_factor (yade_scripts.prepare_rve --timestep-factor)")
+
     # --- material interface ---
     def evaluate(self, dstrain):
         de = check_strain_increment(dstrain, self.n_points)
@@ -202,6 +219,14 @@ class RvePool:
         self.timing["wall_seconds"] += wall
         self.timing["trials"] += 1
         self._trial = (cat["stress"], cat["tangent"])
+        unb = cat["unbalanced"]
+        bad = np.flatnonzero(~(unb <= self.max_unbalanced))
+        if bad.size:
+            i = int(bad[np.argmax(np.nan_to_num(unb[bad], nan=np.inf))])
+            raise MaterialError(
+                f"{bad.size} RVEs are not quasi-static after the trial (unbalanced-force ratio up to {unb[i]:.3g} "
+                f"at Gauss point {i}, allowed material.max_unbalanced = {self.max_unbalanced:g}, "
+                f"{int(cat['dem_steps'][i])} DEM steps): raise material.dem_steps_per_strain (now {self.k:g})")
         return cat["stress"].copy(), cat["tangent"].copy()
 
     def rollback(self):

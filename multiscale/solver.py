@@ -16,12 +16,12 @@ import time
 import numpy as np
 
 from multiscale.cases import Newton
-from multiscale.material import mandel_to_tensor
+from multiscale.material import MaterialError, mandel_to_tensor
 
 log = logging.getLogger("multiscale")
 
 RECORD_FIELDS = ("step", "axial_strain", "platen_stress", "lateral_stress", "newton_iterations",
-                 "cutbacks", "residual", "dem_steps_total", "wall_time_s")
+                 "cutbacks", "residual", "dem_steps_total", "max_unbalanced", "wall_time_s")
 
 
 class ConvergenceError(RuntimeError):
@@ -53,6 +53,12 @@ def shear_strain(strain):
     return np.sqrt(2.0 * np.einsum("...ij,...ij->...", dev, dev))
 
 
+def _max_unbalanced(material):
+    """Largest unbalanced-force ratio of the accepted trial (0 for materials without one)."""
+    d = getattr(material, "diagnostics", None) or {}
+    return float(np.max(d["unbalanced"])) if "unbalanced" in d else 0.0
+
+
 def _dem_steps(material):
     d = getattr(material, "diagnostics", None) or {}
     return int(np.sum(d["dem_steps"])) if "dem_steps" in d else 0
@@ -76,7 +82,11 @@ def newton_step(model, material, increment, settings, on_iteration=None, step=0,
     reference = None
     res = np.inf
     for it in range(settings.max_iterations):
-        stress, tangent = material.evaluate(model.strain_increment())
+        try:
+            stress, tangent = material.evaluate(model.strain_increment())
+        except MaterialError as exc:
+            return dict(converged=False, iterations=it + 1, residual=res, dem_steps=dem_steps,
+                        reason=str(exc), fatal=True)
         dem_steps += _dem_steps(material)
         if not (np.all(np.isfinite(stress)) and np.all(np.isfinite(tangent))):
             return dict(converged=False, iterations=it + 1, residual=res, dem_steps=dem_steps,
@@ -142,12 +152,13 @@ def run(model, material, settings, increment, target_strain=None, n_steps=None, 
             dem_steps += result["dem_steps"]
             if result["converged"]:
                 break
-            if cutbacks >= settings.max_cutbacks:
+            if cutbacks >= settings.max_cutbacks or result.get("fatal"):
                 if checkpoint_dir is not None and checkpoint_every:
                     save_checkpoint(checkpoint_dir, model, material, state)  # the last converged state
+                how = "(a smaller increment would not help)" if result.get("fatal") else f"after {cutbacks} cut-backs"
                 raise ConvergenceError(
-                    f"step {step} (axial strain {state.axial_strain:.6g} + {h:.3g}) failed after "
-                    f"{cutbacks} cut-backs: {result['reason']}; results up to step {state.step} are valid")
+                    f"step {step} (axial strain {state.axial_strain:.6g} + {h:.3g}) failed {how}: "
+                    f"{result['reason']}; results up to step {state.step} are valid")
             cutbacks += 1
             log.warning("step %d: %s; cutting the increment %.3g -> %.3g (cut-back %d of %d)", step,
                         result["reason"], h, h * settings.cutback_factor, cutbacks, settings.max_cutbacks)
@@ -164,7 +175,7 @@ def run(model, material, settings, increment, target_strain=None, n_steps=None, 
         record = dict(step=step, axial_strain=state.axial_strain, platen_stress=model.platen_stress(),
                       lateral_stress=model.lateral_stress(stress), newton_iterations=result["iterations"],
                       cutbacks=cutbacks, residual=result["residual"], dem_steps_total=dem_steps,
-                      wall_time_s=time.time() - t0)
+                      max_unbalanced=_max_unbalanced(material), wall_time_s=time.time() - t0)
         state.records.append(record)
         if on_step is not None:
             on_step(model, material, state, record, stress)

@@ -14,10 +14,10 @@ TINY = """
 [geometry]
 width = 0.05
 height = 0.1
-nx = 1
-ny = 2
+nx = 2
+ny = 1
 [boundary]
-platens = "rough"
+platens = "smooth"
 confining_pressure = 1e5
 [loading]
 axial_strain_increment = 1e-3
@@ -67,6 +67,8 @@ def test_tiny_case_converges_and_compresses(tiny_case):
         sxx = last["stress"][:, 0]
         assert last["stress"].shape == (8, 3)
         # drained: the lateral stress at the Gauss points stays near the 100 kPa confinement
+        # (its mean equals it by equilibrium with smooth platens, up to the Newton tolerance)
+        assert abs(sxx.mean() + 1e5) < 0.02e5, sxx
         assert np.all(np.abs(sxx + 1e5) < 0.1e5), sxx
         assert np.all(last["void_ratio"][:] > 0.1)
     log = (out / "run.log").read_text()

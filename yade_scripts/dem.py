@@ -233,6 +233,22 @@ def mean_rotation():
     return float(np.mean(rots)) if rots else 0.0
 
 
+def stable_timestep():
+    """A time step below which central-difference integration of the packing is stable:
+    Gershgorin's bound on the largest eigenvalue of M^-1 K gives
+    dt <= sqrt(2) * min_i sqrt(m_i / sum_c kn) (translations; conservative)."""
+    stiff = np.zeros(len(O.bodies))
+    for i in O.interactions:
+        if i.isReal:
+            stiff[i.id1] += i.phys.kn
+            stiff[i.id2] += i.phys.kn
+    mass = np.array([b.state.mass for b in O.bodies])
+    loaded = stiff > 0
+    if not loaded.any():
+        return math.inf
+    return math.sqrt(2.0) * float(np.min(np.sqrt(mass[loaded] / stiff[loaded])))
+
+
 def dem_steps_for(dstrain, k, min_steps):
     """n = max(min_steps, ceil(k * max|de|)) with de the tensor components."""
     comps = np.abs([dstrain[0], dstrain[1], dstrain[2] / SQRT2])

@@ -118,6 +118,10 @@ def consolidate(p, log=print):
                 f"unbalanced={unb:.3g} ({time.time() - t0:.0f} s)")
         if err < p["consolidation_tolerance"] and unb < p["unbalanced_tolerance"]:
             break
+        if steps > 20000 and (max(s[0], s[1]) > 0 or not unb < 10):
+            raise RuntimeError(f"consolidation is numerically unstable at step {steps} (stress {s}, unbalanced "
+                               f"{unb:.3g}): the DEM time step {O.dt:.3g} s is too large; lower timestep_factor "
+                               f"(now {p['timestep_factor']})")
         if steps >= p["max_consolidation_steps"]:
             raise RuntimeError(f"consolidation did not reach {p['pressure']} Pa within "
                                f"max_consolidation_steps={p['max_consolidation_steps']} (stress {s}, unbalanced {unb:.3g})")
@@ -163,7 +167,12 @@ def prepare(params, out, log=print):
     build_cloud(p)
     steps = consolidate(p, log)
     finalize(p)
+    limit = dem.stable_timestep()
+    if O.dt > limit:
+        raise RuntimeError(f"the DEM time step {O.dt:.3g} s is above the packing's stable limit {limit:.3g} s "
+                           f"(sqrt(2) min sqrt(m / sum kn)); lower timestep_factor (now {p['timestep_factor']})")
     meta = summary(p, steps, time.time() - t0)
+    meta["stable_timestep"] = limit
     O.tags["multiscale_meta"] = json.dumps(meta)
     os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
     tmp = out + ".tmp" + os.path.splitext(out)[1]
@@ -194,6 +203,9 @@ def main(argv=None):
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    except RuntimeError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
     print(f"RVE saved to {a.out}: {meta['parameters']['particles']} disks, e0={meta['void_ratio']:.4f}, "
           f"p0={-meta['mean_stress']:.4g} Pa, coordination={meta['coordination']:.3f}, "
           f"contacts={meta['contacts']}, {meta['consolidation_steps']} steps, {meta['seconds']:.1f} s, YADE {meta['yade_version']}")

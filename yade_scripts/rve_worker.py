@@ -88,17 +88,20 @@ class Worker:
         self._discard_child()
         if not self.scenes:
             self.scenes = [O.addScene() for _ in paths]
-        stress, tangent = [], []
+        stress, tangent, dt, dt_limit = [], [], [], []
         for idx, p in zip(self.scenes, paths):
             O.switchToScene(idx)
             O.load(p)
+            dt.append(O.dt)
+            dt_limit.append(dem.stable_timestep())
             # Right after a frictionless consolidation no contact carries shear force,
             # and YADE's getStressAndTangent then leaves out every k_t term; eq. (1)
             # itself has them, so the committed tangent at load comes from eq. (1).
             c = dem.contact_arrays()
             stress.append(dem.stress())
             tangent.append(dem.tangent_eq1(c, dem.volume()))
-        return {"count": len(paths)}, {"stress": np.array(stress), "tangent": np.array(tangent)}
+        return {"count": len(paths)}, {"stress": np.array(stress), "tangent": np.array(tangent),
+                                       "dt": np.array(dt), "dt_limit": np.array(dt_limit)}
 
     def _set_stepping(self, h):
         k, m = h.get("dem_steps_per_strain", self.k), h.get("min_dem_steps", self.min_steps)

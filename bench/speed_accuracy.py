@@ -1,0 +1,151 @@
+"""Speed against accuracy on a reduced benchmark (make speed-accuracy).
+
+The smooth biaxial case on 4 x 8 elements (128 RVEs of 100 disks) to 5 % axial
+strain, run with one knob changed at a time from the defaults, against a
+reference run with the finest settings. Accuracy: relative L2 error of the
+platen stress-strain curve and the peak-stress error against the reference, and
+whether the shear-band pattern is the same. Cost: wall time and total DEM steps
+(a measure the machine's noise can't blur). Every run is a separate process
+(`python -m multiscale run`), so the figures are what a user would see.
+
+Writes docs/speed_accuracy/{runs.csv, chart.png} and keeps the run folders
+under runs/speed-accuracy/ (a finished run is not re-run).
+"""
+import argparse
+import csv
+import os
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+from multiscale import analysis
+from multiscale.plots import plt, read_csv
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+BASE = ["geometry.nx=4", "geometry.ny=8", "loading.target_axial_strain=0.05",
+        "material.packing=rve/rve_100.yade.bin", "output.fields_every=0", "output.checkpoint_every=0"]
+# name -> overrides of the defaults; "reference" is the finest setting of every knob that has one
+VARIANTS = {
+    "reference": ["loading.axial_strain_increment=5e-4", "material.dem_steps_per_strain=2e5", "newton.residual_rtol=5e-3",
+                  "newton.displacement_rtol=5e-3"],
+    "default": [],
+    "continue": ["material.trial_mode=continue"],
+    "k=5e4": ["material.dem_steps_per_strain=5e4"],
+    "k=2e5": ["material.dem_steps_per_strain=2e5"],
+    "k=5e4+continue": ["material.dem_steps_per_strain=5e4", "material.trial_mode=continue"],
+    "rtol=5e-3": ["newton.residual_rtol=5e-3"],
+    "rtol=2e-2": ["newton.residual_rtol=2e-2", "newton.displacement_rtol=2e-2"],
+    "rtol=2e-2+continue": ["newton.residual_rtol=2e-2", "newton.displacement_rtol=2e-2", "material.trial_mode=continue"],
+    "step=2e-3": ["loading.axial_strain_increment=2e-3"],
+    "step=2e-3+continue": ["loading.axial_strain_increment=2e-3", "material.trial_mode=continue"],
+    "step=5e-4+continue": ["loading.axial_strain_increment=5e-4", "material.trial_mode=continue"],
+}
+DEFAULT = "default"
+COLUMNS = ["variant", "overrides", "status", "wall_s", "dem_steps", "newton_iterations", "cutbacks", "steps",
+           "l2_error", "peak_error", "bands", "band_inclinations_deg", "same_band_pattern"]
+
+
+def run_variant(name, overrides, out_root, case):
+    out = os.path.join(out_root, name.replace("+", "_").replace("=", ""))
+    done = os.path.join(out, "done")
+    if not os.path.isfile(done):
+        if os.path.isdir(out):
+            subprocess.run(["rm", "-rf", out], check=True)
+        args = [sys.executable, "-m", "multiscale", "run", case, "--out", out]
+        for o in BASE + overrides:
+            args += ["--set", o]
+        t = time.time()
+        r = subprocess.run(args, cwd=ROOT, capture_output=True, text=True)
+        status = "ok" if r.returncode == 0 else f"failed ({r.returncode}): {r.stderr.strip().splitlines()[-1] if r.stderr.strip() else ''}"
+        with open(done, "w") as f:
+            f.write(f"{status}\n{time.time() - t}\n")
+    status, wall = open(done).read().splitlines()[:2]
+    return out, status, float(wall)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--case", default="cases/biaxial_smooth.toml")
+    ap.add_argument("--runs", default="runs/speed-accuracy")
+    ap.add_argument("--out", default="docs/speed_accuracy")
+    ap.add_argument("--only", nargs="*", help="variants to run (default: all)")
+    a = ap.parse_args(argv)
+    os.makedirs(a.runs, exist_ok=True)
+    os.makedirs(a.out, exist_ok=True)
+    names = a.only or list(VARIANTS)
+    results = {}
+    for name in ["reference"] + [n for n in names if n != "reference"]:
+        out, status, wall = run_variant(name, VARIANTS[name], a.runs, a.case)
+        results[name] = (out, status, wall)
+        print(f"{name:22s} {status:8s} {wall:7.1f} s", flush=True)
+    ref_dir = results["reference"][0]
+    ref_curve = analysis.platen_curve(ref_dir)
+    ref_bands = analysis.shear_bands(*_band_input(ref_dir))
+    rows = []
+    for name, (out, status, wall) in results.items():
+        row = {"variant": name, "overrides": " ".join(VARIANTS[name]), "status": status, "wall_s": round(wall, 1)}
+        if os.path.isfile(os.path.join(out, "platen.csv")):
+            rec = read_csv(os.path.join(out, "platen.csv"))
+            err = analysis.curve_errors(ref_curve, analysis.platen_curve(out))
+            bands = analysis.shear_bands(*_band_input(out))
+            row.update(dem_steps=int(np.sum(rec["dem_steps_total"])), newton_iterations=int(np.sum(rec["newton_iterations"])),
+                       cutbacks=int(np.sum(rec["cutbacks"])), steps=len(rec["step"]),
+                       l2_error=round(err["l2"], 5), peak_error=round(err["peak"], 5), bands=len(bands),
+                       band_inclinations_deg=" ".join(f"{analysis.inclination_from_horizontal(b['angle_deg']):.0f}" for b in bands),
+                       same_band_pattern=_same_pattern(ref_bands, bands))
+        rows.append(row)
+    with open(os.path.join(a.out, "runs.csv"), "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=COLUMNS)
+        w.writeheader()
+        w.writerows(rows)
+    chart(rows, os.path.join(a.out, "chart.png"))
+    print("wrote", os.path.join(a.out, "runs.csv"), "and chart.png")
+
+
+def _band_input(run_dir):
+    g = analysis.load_gauss(run_dir)
+    return g["coordinates"], g["shear_strain"], 0.05 / 4
+
+
+def _same_pattern(ref, other, tol_deg=10.0):
+    """Same number of bands and each within tol_deg of a reference band's direction."""
+    if len(ref) != len(other):
+        return False
+    return all(min(abs(((b["angle_deg"] - r["angle_deg"]) + 90) % 180 - 90) for r in ref) <= tol_deg for b in other)
+
+
+def pareto(points):
+    """Indices of the points no other point beats in both cost and error."""
+    return [i for i, (c, e) in enumerate(points)
+            if not any((c2 <= c and e2 <= e) and (c2 < c or e2 < e) for c2, e2 in points)]
+
+
+def chart(rows, png):
+    ok = [r for r in rows if "l2_error" in r and r["variant"] != "reference"]
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.8))
+    for ax, cost, label in ((axes[0], "dem_steps", "total DEM steps"), (axes[1], "wall_s", "wall time (s), 2 cores")):
+        pts = [(r[cost], max(r["l2_error"], 1e-5)) for r in ok]
+        front = set(pareto(pts))
+        for i, (r, (c, e)) in enumerate(zip(ok, pts)):
+            style = dict(marker="*", s=180, color="tab:red", zorder=3) if r["variant"] == DEFAULT else \
+                dict(marker="o", s=50, color="tab:blue" if i in front else "tab:gray", zorder=2)
+            ax.scatter(c, e, **style)
+            ax.annotate(r["variant"], (c, e), textcoords="offset points", xytext=(5, 4), fontsize=8)
+        fr = sorted(pts[i] for i in front)
+        ax.plot([p[0] for p in fr], [p[1] for p in fr], "-", color="tab:blue", lw=1, label="Pareto front")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel(label)
+        ax.set_ylabel("relative L2 error of the platen curve vs reference")
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(loc="upper right")
+    fig.suptitle("Speed against accuracy: 4 x 8 elements, 128 RVEs of 100 disks, smooth platens, 5 % (red star: defaults)")
+    fig.tight_layout()
+    fig.savefig(png, dpi=110)
+    plt.close(fig)
+
+
+if __name__ == "__main__":
+    main()
