@@ -208,13 +208,10 @@ def tangent_eq1(c, vol):
 
 
 def fabric_mandel():
-    """Contact-normal fabric tensor (2D, trace 1) as Mandel."""
-    c = contact_arrays()
-    n = c["normal"]
-    if len(n) == 0:
+    """Contact-normal fabric tensor (2D: trace 1) as Mandel, from YADE's C++ loop."""
+    if O.interactions.countReal() == 0:
         return np.array([0.5, 0.5, 0.0])
-    f = np.einsum("ci,cj->ij", n, n) / len(n)
-    return np.array([f[0, 0], f[1, 1], SQRT2 * f[0, 1]])
+    return sym_to_mandel(utils.fabricTensor(splitTensor=False)[0])
 
 
 def coordination():
@@ -224,12 +221,14 @@ def coordination():
 
 
 def mean_rotation():
-    """Mean particle rotation about z (rad) since the reference state."""
+    """Mean absolute particle rotation about z (rad) since the reference state: the
+    RVE sees a symmetric strain only, so the signed mean stays near zero, while the
+    magnitude marks the rolling in a shear band."""
     rots = []
     for b in O.bodies:
         q = b.state.ori * b.state.refOri.conjugate()
-        axis, angle = q.toAxisAngle()
-        rots.append(angle * (1.0 if axis[2] >= 0 else -1.0))
+        a = abs(q.toAxisAngle()[1]) % (2 * math.pi)
+        rots.append(min(a, 2 * math.pi - a))
     return float(np.mean(rots)) if rots else 0.0
 
 
