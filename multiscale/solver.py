@@ -81,6 +81,7 @@ def newton_step(model, material, increment, settings, on_iteration=None, step=0,
     dem_steps = 0
     reference = None
     res = np.inf
+    omega, previous = 1.0, None  # Aitken relaxation factor and the last free correction
     for it in range(settings.max_iterations):
         try:
             stress, tangent = material.evaluate(model.strain_increment())
@@ -116,7 +117,16 @@ def newton_step(model, material, increment, settings, on_iteration=None, step=0,
         elif it > 1 and res > settings.divergence_factor * reference:
             return dict(converged=False, iterations=it + 1, residual=res, dem_steps=dem_steps,
                         reason=f"residual diverged ({res:.3e} > {settings.divergence_factor:g} x {reference:.3e})")
-        model.du.x.array[:] -= delta
+        if settings.acceleration == "aitken" and it > 0:
+            # Aitken's delta-squared on the corrections: the RVE (elastic) tangent is stiffer than
+            # the material's response, so plain corrections fall short by a steady ratio
+            if previous is not None:
+                diff = delta - previous
+                dd = float(diff @ diff)
+                if dd > 0:
+                    omega = float(np.clip(-omega * (previous @ diff) / dd, 0.1, 10.0))
+            previous = delta.copy()
+        model.du.x.array[:] -= omega * delta if it > 0 else delta
     return dict(converged=False, iterations=settings.max_iterations, residual=res, dem_steps=dem_steps,
                 reason=f"no convergence in {settings.max_iterations} iterations (residual {res:.3e})")
 

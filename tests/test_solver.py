@@ -162,3 +162,36 @@ def test_micro_state_goes_to_gauss_h5_and_xdmf(tmp_path):
     for name in ("displacement", "shear_strain", "void_ratio", "fabric_anisotropy", '"p"', '"q"'):
         assert name in xml
     assert xml.count('<Attribute Name="displacement"') == 1  # fields_every=2: written at step 2 only
+
+
+class StiffTangent:
+    """Linear elastic (E = 1e8, nu = 0.3) whose reported tangent is stiffer and less
+    compressible (2E, nu = 0.1), as the RVE's elastic Kruyt-Rothenburg tangent overestimates
+    a yielding packing: Newton then converges only linearly."""
+
+    def __init__(self, n, p):
+        from multiscale.material import isotropic_tangent
+        self.inner = LinearElastic(n, 1e8, 0.3, initial_stress=(-p, -p, 0.0))
+        self.D = isotropic_tangent(2e8, 0.1)
+        self.diagnostics = {}
+
+    def evaluate(self, de):
+        s, _ = self.inner.evaluate(de)
+        return s, np.tile(self.D, (len(de), 1, 1))
+
+    def __getattr__(self, name):
+        return getattr(self.inner, name)
+
+
+def test_aitken_relaxation_cuts_iterations_for_a_too_stiff_tangent():
+    from multiscale.__main__ import build_model
+    iterations = {}
+    for acc in ("none", "aitken"):
+        case = tiny("loading.target_axial_strain=0.002", f"newton.acceleration={acc}",
+                    "newton.residual_rtol=1e-8", "newton.displacement_rtol=1e-8", "newton.max_iterations=60")
+        model = build_model(case)
+        mat = StiffTangent(model.n_points, case.boundary.confining_pressure)
+        state = solver.run(model, mat, case.newton, 1e-3, target_strain=0.002)
+        iterations[acc] = [r["newton_iterations"] for r in state.records]
+        assert state.step == 2
+    assert max(iterations["aitken"]) < 0.5 * min(iterations["none"]), iterations
