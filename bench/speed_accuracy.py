@@ -32,6 +32,8 @@ VARIANTS = {
                   "newton.displacement_rtol=5e-3"],
     "default": [],
     "continue": ["material.trial_mode=continue"],
+    "aitken": ["newton.acceleration=aitken"],
+    "aitken+continue": ["newton.acceleration=aitken", "material.trial_mode=continue"],
     "k=5e4": ["material.dem_steps_per_strain=5e4"],
     "k=2e5": ["material.dem_steps_per_strain=2e5"],
     "k=5e4+continue": ["material.dem_steps_per_strain=5e4", "material.trial_mode=continue"],
