@@ -1,6 +1,6 @@
 """Speed against accuracy on a reduced benchmark (make speed-accuracy).
 
-The smooth biaxial case on 4 x 8 elements (128 RVEs of 100 disks) to 5 % axial
+The smooth biaxial case on 2 x 4 elements (32 RVEs of 100 disks) to 4 % axial
 strain, run with one knob changed at a time from the defaults, against a
 reference run with the finest settings. Accuracy: relative L2 error of the
 platen stress-strain curve and the peak-stress error against the reference, and
@@ -24,7 +24,7 @@ from multiscale import analysis
 from multiscale.plots import plt, read_csv
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-BASE = ["geometry.nx=4", "geometry.ny=8", "loading.target_axial_strain=0.05",
+BASE = ["geometry.nx=2", "geometry.ny=4", "loading.target_axial_strain=0.04",
         "material.packing=rve/rve_100.yade.bin", "output.fields_every=0", "output.checkpoint_every=0"]
 # name -> overrides of the defaults; "reference" is the finest setting of every knob that has one
 VARIANTS = {
@@ -108,7 +108,7 @@ def main(argv=None):
 
 def _band_input(run_dir):
     g = analysis.load_gauss(run_dir)
-    return g["coordinates"], g["shear_strain"], 0.05 / 4
+    return g["coordinates"], g["shear_strain"], 0.05 / 2
 
 
 def _same_pattern(ref, other, tol_deg=10.0):
@@ -143,7 +143,7 @@ def chart(rows, png):
         ax.set_ylabel("relative L2 error of the platen curve vs reference")
         ax.grid(alpha=0.3, which="both")
         ax.legend(loc="upper right")
-    fig.suptitle("Speed against accuracy: 4 x 8 elements, 128 RVEs of 100 disks, smooth platens, 5 % (red star: defaults)")
+    fig.suptitle("Speed against accuracy: 2 x 4 elements, 32 RVEs of 100 disks, smooth platens, 4 % (red star: defaults)")
     fig.tight_layout()
     fig.savefig(png, dpi=110)
     plt.close(fig)

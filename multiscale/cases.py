@@ -66,6 +66,8 @@ class Material:
     trial_mode: str = field(_s("rollback", ("rollback", "continue")))
     # quasi-static check: largest unbalanced-force ratio an RVE may have after a trial
     max_unbalanced: float = field(_f(0.02, lo=0, lo_open=True))
+    # extra DEM steps (zero strain rate) an RVE above max_unbalanced may take to settle
+    max_relax_steps: int = field(_i(1000, lo=0))
     young: float = field(_f(1e8, lo=0, lo_open=True))
     poisson: float = field(_f(0.3, lo=-1, hi=0.4999, lo_open=True))
 
@@ -73,6 +75,11 @@ class Material:
 @dataclasses.dataclass(frozen=True)
 class Newton:
     residual_rtol: float = field(_f(1e-2, lo=0, lo_open=True))
+    # A step is in balance when its relative residual is below residual_rtol, or below
+    # noise_factor x the imbalance the converged state shows when re-evaluated unchanged
+    # (the DEM's noise floor), but never above residual_cap.
+    noise_factor: float = field(_f(1.5, lo=1))
+    residual_cap: float = field(_f(3e-2, lo=0, lo_open=True))
     displacement_rtol: float = field(_f(1e-2, lo=0, lo_open=True))
     max_iterations: int = field(_i(30, lo=1))
     max_cutbacks: int = field(_i(5, lo=0))

@@ -61,13 +61,19 @@ def _project_root():
 
 class RvePool:
     def __init__(self, packing, n_points, workers=None, dem_steps_per_strain=1e5, min_dem_steps=2,
-                 trial_mode="rollback", max_unbalanced=0.02, host="127.0.0.1", start_timeout=120.0, python=None):
+                 trial_mode="rollback", max_unbalanced=0.02, max_relax_steps=1000, host="127.0.0.1",
+                 start_timeout=120.0, python=None):
         """trial_mode "rollback": every trial starts from the committed state (exact);
         "continue": a trial within a load step continues the previous one, applying only
         the change of the increment (cheaper, path-dependent); rollback() restarts.
-        max_unbalanced: the quasi-static check; a trial that leaves an RVE with a larger
-        unbalanced-force ratio raises MaterialError (a smaller increment would not help:
-        the strain rate, set by dem_steps_per_strain, is the cause)."""
+        max_unbalanced: the quasi-static check. An RVE left with a larger unbalanced-force
+        ratio by its strain increment relaxes at zero strain rate for up to max_relax_steps
+        extra DEM steps; if it is still out of equilibrium the trial raises MaterialError
+        (a smaller increment would not help: the strain rate, set by dem_steps_per_strain,
+        is the cause)."""
+        if not (isinstance(max_relax_steps, int) and max_relax_steps >= 0):
+            raise ValueError(f"max_relax_steps must be an integer >= 0, got {max_relax_steps!r}")
+        self.max_relax_steps = max_relax_steps
         if not max_unbalanced > 0:
             raise ValueError(f"max_unbalanced must be > 0, got {max_unbalanced}")
         self.max_unbalanced = float(max_unbalanced)
@@ -105,8 +111,9 @@ class RvePool:
         self._trial = None
         try:
             self._start(host, start_timeout, python or sys.executable)
-            reply = self._scatter("load", [({"paths": paths[a:b], "dem_steps_per_strain": self.k,
-                                              "min_dem_steps": self.min_steps}, None) for a, b in self.blocks])
+            stepping = {"dem_steps_per_strain": self.k, "min_dem_steps": self.min_steps,
+                        "max_unbalanced": self.max_unbalanced, "max_relax_steps": self.max_relax_steps}
+            reply = self._scatter("load", [(dict(stepping, paths=paths[a:b]), None) for a, b in self.blocks])
             self.stress = np.concatenate([r[1]["stress"] for r in reply])
             self.tangent = np.concatenate([r[1]["tangent"] for r in reply])
             self._check_timestep(reply, paths)
@@ -226,7 +233,8 @@ class RvePool:
             raise MaterialError(
                 f"{bad.size} RVEs are not quasi-static after the trial (unbalanced-force ratio up to {unb[i]:.3g} "
                 f"at Gauss point {i}, allowed material.max_unbalanced = {self.max_unbalanced:g}, "
-                f"{int(cat['dem_steps'][i])} DEM steps): raise material.dem_steps_per_strain (now {self.k:g})")
+                f"{int(cat['dem_steps'][i])} DEM steps, relaxation included): raise material.dem_steps_per_strain "
+                f"(now {self.k:g}) or material.max_relax_steps (now {self.max_relax_steps})")
         return cat["stress"].copy(), cat["tangent"].copy()
 
     def rollback(self):

@@ -21,7 +21,7 @@ from multiscale.material import MaterialError, mandel_to_tensor
 log = logging.getLogger("multiscale")
 
 RECORD_FIELDS = ("step", "axial_strain", "platen_stress", "lateral_stress", "newton_iterations",
-                 "cutbacks", "residual", "dem_steps_total", "max_unbalanced", "wall_time_s")
+                 "cutbacks", "residual", "noise_floor", "dem_steps_total", "max_unbalanced", "wall_time_s")
 
 
 class ConvergenceError(RuntimeError):
@@ -105,11 +105,16 @@ def newton_step(model, material, increment, settings, on_iteration=None, step=0,
         if not np.all(np.isfinite(delta)):
             return dict(converged=False, iterations=it + 1, residual=res, dem_steps=dem_steps,
                         reason="linear solve gave NaN/inf")
+        if it == 0:
+            # the converged state re-evaluated before the platen moves: its imbalance is the
+            # material's noise floor here (DEM trials of nearly equal increments differ)
+            floor = res
         # du is the state the material was evaluated at; accept it when it is in
         # balance and the next correction is negligible (no extra DEM evaluation).
-        if it > 0 and res < settings.residual_rtol and du_rel < settings.displacement_rtol:
+        tolerance = min(max(settings.residual_rtol, settings.noise_factor * floor), settings.residual_cap)
+        if it > 0 and res < tolerance and du_rel < settings.displacement_rtol:
             return dict(converged=True, iterations=it + 1, residual=res, dem_steps=dem_steps,
-                        reason="", stress=stress)
+                        reason="", stress=stress, floor=floor)
         # Iteration 0 is in balance before the platen moves; the first residual after
         # the prescribed increment is the reference for divergence.
         if it == 1:
@@ -184,7 +189,8 @@ def run(model, material, settings, increment, target_strain=None, n_steps=None, 
         state.step_size = h if cutbacks else min(2.0 * state.step_size, increment)
         record = dict(step=step, axial_strain=state.axial_strain, platen_stress=model.platen_stress(),
                       lateral_stress=model.lateral_stress(stress), newton_iterations=result["iterations"],
-                      cutbacks=cutbacks, residual=result["residual"], dem_steps_total=dem_steps,
+                      cutbacks=cutbacks, residual=result["residual"], noise_floor=result["floor"],
+                      dem_steps_total=dem_steps,
                       max_unbalanced=_max_unbalanced(material), wall_time_s=time.time() - t0)
         state.records.append(record)
         if on_step is not None:

@@ -21,24 +21,35 @@ def platen_rows(out):
 
 def test_load_step_too_large_for_newton_recovers_by_cutback(tmp_path, rve60):
     out = tmp_path / "run"
-    r = run_cli(case_file(tmp_path, rve60, 0.008), "--out", str(out), "--set", "loading.axial_strain_increment=4e-3",
-                "--set", "newton.max_iterations=5")
+    r = run_cli(case_file(tmp_path, rve60, 0.016), "--out", str(out), "--set", "loading.axial_strain_increment=8e-3",
+                "--set", "newton.max_iterations=4")
     assert r.returncode == 0, r.stderr
     rows = platen_rows(out)
-    assert int(rows[0]["cutbacks"]) >= 1 and float(rows[0]["axial_strain"]) < 4e-3
-    assert abs(float(rows[-1]["axial_strain"]) - 0.008) < 1e-12
+    assert int(rows[0]["cutbacks"]) >= 1 and float(rows[0]["axial_strain"]) < 8e-3
+    assert abs(float(rows[-1]["axial_strain"]) - 0.016) < 1e-12
     assert "cutting the increment" in (out / "run.log").read_text()
 
 
 def test_too_few_dem_steps_stop_with_the_cause(tmp_path, rve60):
     """An inertial (non-quasi-static) RVE response is never accepted, and cutting the
-    increment cannot cure it (the rate is the cause): a clear stop naming the knob."""
+    increment cannot cure it (the rate is the cause): a clear stop naming the knobs."""
     out = tmp_path / "run"
-    r = run_cli(case_file(tmp_path, rve60), "--out", str(out), "--set", "material.dem_steps_per_strain=2e3")
+    r = run_cli(case_file(tmp_path, rve60), "--out", str(out), "--set", "material.dem_steps_per_strain=2e3",
+                "--set", "material.max_relax_steps=0")
     assert r.returncode == 1
     assert "not quasi-static" in r.stderr and "raise material.dem_steps_per_strain" in r.stderr
     assert "a smaller increment would not help" in r.stderr
     assert platen_rows(out) == []  # nothing accepted, the file is intact
+
+
+def test_relaxation_brings_fast_rves_back_to_equilibrium(tmp_path, rve60):
+    out = tmp_path / "run"
+    r = run_cli(case_file(tmp_path, rve60), "--out", str(out), "--set", "material.dem_steps_per_strain=2e3")
+    assert r.returncode == 0, r.stderr
+    rows = platen_rows(out)
+    assert all(float(x["max_unbalanced"]) <= 0.02 for x in rows)
+    # 2 DEM steps per 1e-3 increment would be all without relaxation: 8 RVEs x iterations x 2
+    assert sum(int(x["dem_steps_total"]) for x in rows) > 10 * sum(8 * 2 * int(x["newton_iterations"]) for x in rows)
 
 
 def test_unstable_time_step_is_refused(tmp_path, rve60):

@@ -30,6 +30,9 @@ import numpy as np
 from multiscale import protocol
 
 
+RELAX_CHUNK = 10  # DEM steps between two equilibrium checks while relaxing
+
+
 class RequestError(Exception):
     """A request the worker understood but cannot carry out (reported, worker survives)."""
 
@@ -71,6 +74,8 @@ class Worker:
         self.scenes = []          # YADE scene index of each hosted RVE
         self.k = 1e5
         self.min_steps = 2
+        self.max_unbalanced = np.inf  # relax above this unbalanced-force ratio ...
+        self.max_relax = 0            # ... for at most this many extra DEM steps
         self.child = None         # (pid, command fd, result fd) of the pending trial
 
     # --- RVE operations (run in the process that holds the scenes) ---
@@ -109,7 +114,12 @@ class Worker:
             raise RequestError(f"dem_steps_per_strain must be > 0, got {k!r}")
         if not isinstance(m, int) or m < 1:
             raise RequestError(f"min_dem_steps must be an integer >= 1, got {m!r}")
-        self.k, self.min_steps = float(k), m
+        u, r = h.get("max_unbalanced", self.max_unbalanced), h.get("max_relax_steps", self.max_relax)
+        if not isinstance(u, (int, float)) or not u > 0:
+            raise RequestError(f"max_unbalanced must be > 0, got {u!r}")
+        if not isinstance(r, int) or r < 0:
+            raise RequestError(f"max_relax_steps must be an integer >= 0, got {r!r}")
+        self.k, self.min_steps, self.max_unbalanced, self.max_relax = float(k), m, float(u), r
 
     def _check_strain(self, arrays):
         de = arrays.get("dstrain")
@@ -129,7 +139,14 @@ class Worker:
         for j, idx in enumerate(self.scenes):
             O.switchToScene(idx)
             t = time.perf_counter()
-            out["dem_steps"][j] = dem.apply_strain(de[j], self.k, self.min_steps)
+            n = dem.apply_strain(de[j], self.k, self.min_steps)
+            # a rearrangement inside the RVE (a force chain buckling) can leave it out of
+            # equilibrium: relax at zero strain rate, in chunks, only while it stays so
+            extra = 0
+            while extra < self.max_relax and dem.utils.unbalancedForce() > self.max_unbalanced:
+                dem.run_steps(RELAX_CHUNK)
+                extra += RELAX_CHUNK
+            out["dem_steps"][j] = n + extra
             dem_time += time.perf_counter() - t
             out["stress"][j], out["tangent"][j] = dem.stress_and_tangent_yade()
             out["unbalanced"][j] = dem.utils.unbalancedForce()

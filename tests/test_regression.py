@@ -1,0 +1,37 @@
+"""Physics regression: the reduced biaxial case reproduces its stored platen curve.
+
+The tolerance is the measured seed-to-seed variation of the method (bench/regression_reference.py):
+a packing of another seed departs from the stored curve by that much; a change that breaks the
+physics (sign, notation, boundary conditions, contact law) departs by far more."""
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+
+from conftest import ROOT, prepare
+from multiscale import analysis
+
+DATA = os.path.join(ROOT, "tests", "data", "reduced_curve.json")
+
+
+def test_reduced_case_matches_stored_curve(tmp_path):
+    ref = json.load(open(DATA))
+    packing = prepare(tmp_path / "rve.yade.bin", ref["particles"], ref["seed"])
+    out = tmp_path / "run"
+    args = [sys.executable, "-m", "multiscale", "run", "cases/biaxial_smooth.toml", "--out", str(out),
+            "--set", f"material.packing={packing}"]
+    for o in ref["overrides"]:
+        args += ["--set", o]
+    r = subprocess.run(args, cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    e, s = analysis.platen_curve(str(out))
+    e_ref, s_ref = np.array(ref["axial_strain"]), np.array(ref["platen_stress_compression_positive"])
+    assert abs(e[-1] - e_ref[-1]) < 1e-9
+    departure = np.abs(np.interp(e_ref, e, s) / s_ref - 1)
+    pre = e_ref <= ref["peak_axial_strain"]
+    assert departure[pre].max() <= max(ref["pre_peak_seed_spread"], 0.01), (departure[pre].max(), ref)
+    assert departure.max() <= max(ref["seed_spread"], 0.01), (departure.max(), ref["seed_spread"])
+    # and the curve has the shape of dense sand: a rise from the confinement to a clear peak
+    assert s.max() > 2.2e5 and s[0] > 1.05e5
