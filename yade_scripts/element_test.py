@@ -3,7 +3,8 @@
 Axial (y) compression in increments of every/10, each applied over
 ceil(dem_steps_per_strain * |increment|) DEM steps like a FEM trial; the
 lateral (x) increment of each is chosen with the RVE's tangent so that the
-lateral stress returns to ``confining`` (drained, constant cell pressure).
+lateral stress returns to ``confining`` (drained, constant cell pressure), and
+followed by up to three purely lateral corrections while it is more than 0.5 % off.
 
     python -m yade_scripts.element_test --packing rve/rve_400.yade.bin --out runs/rve-biaxial
 """
@@ -17,6 +18,8 @@ import time
 
 from yade_scripts import dem
 from yade_scripts.dem import O
+
+LATERAL_TOLERANCE = 0.005  # relative; lateral corrections stop below it
 
 COLUMNS = ["axial_strain", "axial_stress", "lateral_stress", "volumetric_strain", "void_ratio", "coordination", "steps"]
 
@@ -48,6 +51,12 @@ def run(packing, out, target=0.1, confining=1e5, dem_steps_per_strain=1e5, every
             s, T = dem.stress_and_tangent_yade()
             d_lat = (-confining - s[0] - T[0, 1] * d_axial) / T[0, 0]
             steps += dem.apply_strain([d_lat, d_axial, 0.0], dem_steps_per_strain, 2)
+            # the elastic tangent overestimates a yielding packing: correct what is left
+            for _ in range(3):
+                s, T = dem.stress_and_tangent_yade()
+                if abs(s[0] + confining) < LATERAL_TOLERANCE * confining:
+                    break
+                steps += dem.apply_strain([(-confining - s[0]) / T[0, 0], 0.0, 0.0], dem_steps_per_strain, 2)
         record()
         if len(rows) % 20 == 0:
             r = rows[-1]
