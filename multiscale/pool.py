@@ -290,12 +290,15 @@ class RvePool:
         if self._closed:
             return
         self._closed = True
-        for w, chan in enumerate(self.chans):
-            if chan is None:
-                continue
+        live = [c for c in self.chans if c is not None]
+        for chan in live:  # ask them all first, then collect: they stop in parallel
             try:
                 chan.sock.settimeout(2.0)
                 chan.send({"op": "shutdown", "id": -1})
+            except (OSError, protocol.ProtocolError):
+                pass
+        for chan in live:
+            try:
                 chan.recv()
             except (OSError, protocol.ProtocolError):
                 pass

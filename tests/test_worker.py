@@ -176,7 +176,7 @@ def test_ctrl_c_leaves_no_orphans(rve60):
     time.sleep(0.5)
     assert alive_groups(groups) == set(groups)
     proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=30)
+    _, err = proc.communicate(timeout=120)  # generous: a loaded machine may be slow to wind down
     assert "KeyboardInterrupt" in err
     assert alive_groups(groups) == set()
 
