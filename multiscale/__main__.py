@@ -7,6 +7,7 @@ import argparse
 import dataclasses
 import logging
 import os
+import signal
 import sys
 import time
 
@@ -49,11 +50,14 @@ def build_material(case, n_points):
         raise CaseError(f"material.packing: file not found: {m.packing}")
     from multiscale.pool import RvePool
     try:
-        return RvePool(m.packing, n_points, workers=m.workers or None, dem_steps_per_strain=m.dem_steps_per_strain,
+        pool = RvePool(m.packing, n_points, workers=m.workers or None, dem_steps_per_strain=m.dem_steps_per_strain,
                        min_dem_steps=m.min_dem_steps, trial_mode=m.trial_mode, max_unbalanced=m.max_unbalanced,
                        max_relax_steps=m.max_relax_steps)
     except ValueError as exc:  # e.g. a packing whose time step is unstable
         raise CaseError(f"material.packing: {exc}") from exc
+    log.info("RVE pool: %d RVEs on %d workers (process groups %s)", n_points, pool.n_workers,
+             " ".join(str(p.pid) for p in pool.procs))
+    return pool
 
 
 def run_case(case, out_dir, resume=False, material=None, console=True):
@@ -128,7 +132,14 @@ def _cmd_figures(args):
     return 0
 
 
+def _terminate(signum, frame):
+    # batch schedulers send SIGTERM before they kill: unwind, so the pool stops its workers
+    # and the files stay whole (the last checkpoint is what --resume continues from)
+    raise SystemExit(128 + signum)
+
+
 def main(argv=None):
+    signal.signal(signal.SIGTERM, _terminate)
     parser = argparse.ArgumentParser(prog="python -m multiscale", description="FEMxDEM multiscale simulator")
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("run", help="run a case file")

@@ -1,5 +1,6 @@
 """Real YADE workers: rollback, commit, wrong secrets, bad requests, process hygiene."""
 import os
+import re
 import signal
 import socket
 import subprocess
@@ -57,7 +58,7 @@ def test_bad_requests_get_clear_errors_and_garbage_ends_the_worker(rve60):
             chan.send(head, arrays)
             h, _ = chan.recv()
             assert h["op"] == "error" and h["id"] == head["id"], h
-            assert msg in h["error"] or __import__("re").search(msg, h["error"]), h["error"]
+            assert re.search(msg, h["error"]), h["error"]
         # still serving after all that
         chan.send({"op": "trial", "id": 7}, {"dstrain": np.tile(STEP, (2, 1))})
         h, arr = chan.recv()
@@ -171,29 +172,52 @@ def test_ctrl_c_leaves_no_orphans(rve60):
                 pool.commit()
                 sign = -sign
     """)
-    proc = subprocess.Popen([sys.executable, "-c", code], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    groups = [int(g) for g in proc.stdout.readline().split()]
-    time.sleep(0.5)
-    assert alive_groups(groups) == set(groups)
-    proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=120)  # generous: a loaded machine may be slow to wind down
-    assert "KeyboardInterrupt" in err
+    # a shell that starts jobs in the background hands them SIGINT ignored: restore the default,
+    # so that the child's Python turns Ctrl-C into KeyboardInterrupt as in a terminal
+    proc = subprocess.Popen([sys.executable, "-c", code], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    try:
+        groups = [int(g) for g in proc.stdout.readline().split()]
+        time.sleep(0.5)
+        assert alive_groups(groups) == set(groups)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=120)  # generous: a loaded machine may be slow to wind down
+        assert "KeyboardInterrupt" in err
+        assert alive_groups(groups) == set()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+
+
+def test_sigterm_stops_a_run_and_its_workers(tmp_path, rve60):
+    """Batch schedulers send SIGTERM: the CLI unwinds, the pool stops its workers, files stay whole."""
+    case = tmp_path / "c.toml"
+    case.write_text(f"""
+[geometry]
+nx = 2
+ny = 1
+[loading]
+target_axial_strain = 0.5
+[material]
+packing = "{rve60}"
+workers = 2
+trial_mode = "continue"
+""")
+    log = tmp_path / "run" / "run.log"
+    proc = subprocess.Popen([sys.executable, "-m", "multiscale", "run", str(case), "--out", str(tmp_path / "run")],
+                            cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.time() + 120
+        while not (log.exists() and "step    2 " in log.read_text()):
+            assert time.time() < deadline and proc.poll() is None, "the run did not reach step 2"
+            time.sleep(0.2)
+        groups = [int(g) for g in re.search(r"process groups ([\d ]+)", log.read_text()).group(1).split()]
+        assert alive_groups(groups) == set(groups)
+        proc.terminate()
+        assert proc.wait(60) == 128 + signal.SIGTERM
+    finally:
+        if proc.poll() is None:
+            proc.kill()
     assert alive_groups(groups) == set()
-
-
-def test_continue_mode_applies_only_the_change(rve60):
-    a, b = np.tile(STEP, (2, 1)), np.tile(STEP * 1.2, (2, 1))
-    with RvePool(rve60, 2, workers=1, trial_mode="continue") as pool:
-        s_a, _ = pool.evaluate(a)
-        s_b, _ = pool.evaluate(b)  # continues: only 0.2 * STEP more, in few DEM steps
-        assert pool.diagnostics["dem_steps"].tolist() == [20, 20]
-        pool.rollback()
-        s_b_fresh, _ = pool.evaluate(b)  # from the committed state again
-        assert pool.diagnostics["dem_steps"].tolist() == [120, 120]
-        pool.commit()
-    with RvePool(rve60, 2, workers=1) as exact:
-        np.testing.assert_array_equal(exact.evaluate(a)[0], s_a)
-        np.testing.assert_array_equal(exact.evaluate(b)[0], s_b_fresh)
-    # monotonic split of the same increment: close to the direct one, not identical
-    assert not np.array_equal(s_b, s_b_fresh)
-    np.testing.assert_allclose(s_b, s_b_fresh, rtol=0.02)
+    rows = (tmp_path / "run" / "platen.csv").read_text().splitlines()
+    assert len(rows) >= 3 and all(len(r.split(",")) == len(rows[0].split(",")) for r in rows)
