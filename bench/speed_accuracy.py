@@ -1,6 +1,6 @@
 """Speed against accuracy on a reduced benchmark (make speed-accuracy).
 
-The smooth biaxial case on 2 x 4 elements (32 RVEs of 100 disks) to 4 % axial
+The smooth biaxial case on 2 x 4 elements (32 RVEs of 100 disks) to 3 % axial
 strain, run with one knob changed at a time from the defaults, against a
 reference run with the finest settings. Accuracy: relative L2 error of the
 platen stress-strain curve and the peak-stress error against the reference, and
@@ -24,25 +24,26 @@ from multiscale import analysis
 from multiscale.plots import plt, read_csv
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-BASE = ["geometry.nx=2", "geometry.ny=4", "loading.target_axial_strain=0.04",
+BASE = ["geometry.nx=2", "geometry.ny=4", "loading.target_axial_strain=0.03",
         "material.packing=rve/rve_100.yade.bin", "output.fields_every=0", "output.checkpoint_every=0"]
 # name -> overrides of the defaults; "reference" is the finest setting of every knob that has one
 VARIANTS = {
-    "reference": ["loading.axial_strain_increment=5e-4", "material.dem_steps_per_strain=2e5", "newton.residual_rtol=5e-3",
-                  "newton.displacement_rtol=5e-3"],
+    # tighter Newton tolerances than the defaults stall post-peak at the DEM's noise floor
+    # (tried: residual_rtol 5e-3 needed 128 steps with cut-backs down to 4e-6 to reach 2.75 %)
+    "reference": ["loading.axial_strain_increment=5e-4", "material.dem_steps_per_strain=2e5"],
     "default": [],
     "continue": ["material.trial_mode=continue"],
-    "aitken": ["newton.acceleration=aitken"],
     "aitken+continue": ["newton.acceleration=aitken", "material.trial_mode=continue"],
-    "k=5e4": ["material.dem_steps_per_strain=5e4"],
-    "k=2e5": ["material.dem_steps_per_strain=2e5"],
-    "k=5e4+continue": ["material.dem_steps_per_strain=5e4", "material.trial_mode=continue"],
-    "rtol=5e-3": ["newton.residual_rtol=5e-3"],
-    "rtol=2e-2": ["newton.residual_rtol=2e-2", "newton.displacement_rtol=2e-2"],
-    "rtol=2e-2+continue": ["newton.residual_rtol=2e-2", "newton.displacement_rtol=2e-2", "material.trial_mode=continue"],
-    "step=2e-3": ["loading.axial_strain_increment=2e-3"],
     "step=2e-3+continue": ["loading.axial_strain_increment=2e-3", "material.trial_mode=continue"],
+    "rtol=2e-2+continue": ["newton.residual_rtol=2e-2", "newton.displacement_rtol=2e-2", "material.trial_mode=continue"],
+    "k=5e4+continue": ["material.dem_steps_per_strain=5e4", "material.trial_mode=continue"],
+    "aitken": ["newton.acceleration=aitken"],
+    "step=2e-3": ["loading.axial_strain_increment=2e-3"],
+    "k=5e4": ["material.dem_steps_per_strain=5e4"],
+    "rtol=2e-2": ["newton.residual_rtol=2e-2", "newton.displacement_rtol=2e-2"],
     "step=5e-4+continue": ["loading.axial_strain_increment=5e-4", "material.trial_mode=continue"],
+    "k=2e5": ["material.dem_steps_per_strain=2e5"],
+    "rtol=5e-3": ["newton.residual_rtol=5e-3"],
 }
 DEFAULT = "default"
 COLUMNS = ["variant", "overrides", "status", "wall_s", "dem_steps", "newton_iterations", "cutbacks", "steps",
@@ -143,7 +144,7 @@ def chart(rows, png):
         ax.set_ylabel("relative L2 error of the platen curve vs reference")
         ax.grid(alpha=0.3, which="both")
         ax.legend(loc="upper right")
-    fig.suptitle("Speed against accuracy: 2 x 4 elements, 32 RVEs of 100 disks, smooth platens, 4 % (red star: defaults)")
+    fig.suptitle("Speed against accuracy: 2 x 4 elements, 32 RVEs of 100 disks, smooth platens, 3 % (red star: defaults)")
     fig.tight_layout()
     fig.savefig(png, dpi=110)
     plt.close(fig)
