@@ -76,8 +76,8 @@ class Material:
 class Newton:
     residual_rtol: float = field(_f(1e-2, lo=0, lo_open=True))
     # A step is in balance when its relative residual is below residual_rtol, or below
-    # noise_factor x the imbalance the converged state shows when re-evaluated unchanged
-    # (the DEM's noise floor), but never above residual_cap.
+    # noise_factor x the DEM's noise floor (how far the residual of the converged state moves
+    # when it is re-evaluated unchanged), but never above residual_cap.
     noise_factor: float = field(_f(1.5, lo=1))
     residual_cap: float = field(_f(3e-2, lo=0, lo_open=True))
     displacement_rtol: float = field(_f(1e-2, lo=0, lo_open=True))

@@ -329,6 +329,7 @@ class Model:
         r = b.array.copy()
         r[self.fixed_dofs] = 0.0
         r_free = np.linalg.norm(r)
+        self.free_residual = r  # kept: the solver compares successive re-evaluations
         A = self.assemble_jacobian()
         x0 = _petsc_vec(self.du)
         dolfinx.fem.petsc.apply_lifting(b, [self.jacobian_form], [self.bcs], [x0], -1.0)

@@ -40,6 +40,7 @@ class State:
     step: int = 0                 # converged steps so far
     axial_strain: float = 0.0     # sum of converged increments (w.r.t. H0, compression positive)
     records: list = dataclasses.field(default_factory=list)
+    residual: np.ndarray = None   # free residual vector of the last accepted iterate
 
     @classmethod
     def initial(cls, n_points, step_size):
@@ -64,13 +65,20 @@ def _dem_steps(material):
     return int(np.sum(d["dem_steps"])) if "dem_steps" in d else 0
 
 
-def newton_step(model, material, increment, settings, on_iteration=None, step=0, attempt=0, nominal=None):
+def newton_step(model, material, increment, settings, on_iteration=None, step=0, attempt=0, nominal=None,
+                previous=None):
     """Try one load step of axial-strain increment ``increment`` from the converged state.
 
     The displacement criterion compares the correction with the displacement of a
     nominal step (``nominal``, default ``increment``): the DEM's stress carries a
     small noise floor, and measured against a cut-back's tiny increment even a
     balanced state would never pass.
+
+    The residual tolerance is residual_rtol, raised to noise_factor x the material's
+    noise floor (capped at residual_cap): the change of the free residual between the
+    last accepted iterate (``previous``) and the same state re-evaluated at iteration 0.
+    That change is what re-running the DEM alone does; the imbalance a step accepted
+    is not part of it, so it cannot ratchet up from step to step.
 
     Returns a dict (converged, iterations, residual, dem_steps, reason, stress).
     On success model.du holds the increment and the material's last trial is
@@ -81,7 +89,7 @@ def newton_step(model, material, increment, settings, on_iteration=None, step=0,
     dem_steps = 0
     reference = None
     res = np.inf
-    omega, previous = 1.0, None  # Aitken relaxation factor and the last free correction
+    omega, last_delta = 1.0, None  # Aitken relaxation factor and the last free correction
     for it in range(settings.max_iterations):
         try:
             stress, tangent = material.evaluate(model.strain_increment())
@@ -106,15 +114,16 @@ def newton_step(model, material, increment, settings, on_iteration=None, step=0,
             return dict(converged=False, iterations=it + 1, residual=res, dem_steps=dem_steps,
                         reason="linear solve gave NaN/inf")
         if it == 0:
-            # the converged state re-evaluated before the platen moves: its imbalance is the
-            # material's noise floor here (DEM trials of nearly equal increments differ)
-            floor = res
+            # the converged state re-evaluated before the platen moves: how far its residual
+            # moved is the material's noise here (DEM trials of nearly equal increments differ)
+            same = previous is not None and previous.shape == model.free_residual.shape
+            floor = np.linalg.norm(model.free_residual - previous) / f_int if same and f_int > 0 else 0.0
         # du is the state the material was evaluated at; accept it when it is in
         # balance and the next correction is negligible (no extra DEM evaluation).
         tolerance = min(max(settings.residual_rtol, settings.noise_factor * floor), settings.residual_cap)
         if it > 0 and res < tolerance and du_rel < settings.displacement_rtol:
             return dict(converged=True, iterations=it + 1, residual=res, dem_steps=dem_steps,
-                        reason="", stress=stress, floor=floor)
+                        reason="", stress=stress, floor=floor, residual_vector=model.free_residual.copy())
         # Iteration 0 is in balance before the platen moves; the first residual after
         # the prescribed increment is the reference for divergence.
         if it == 1:
@@ -125,12 +134,12 @@ def newton_step(model, material, increment, settings, on_iteration=None, step=0,
         if settings.acceleration == "aitken" and it > 0:
             # Aitken's delta-squared on the corrections: the RVE (elastic) tangent is stiffer than
             # the material's response, so plain corrections fall short by a steady ratio
-            if previous is not None:
-                diff = delta - previous
+            if last_delta is not None:
+                diff = delta - last_delta
                 dd = float(diff @ diff)
                 if dd > 0:
-                    omega = float(np.clip(-omega * (previous @ diff) / dd, 0.1, 10.0))
-            previous = delta.copy()
+                    omega = float(np.clip(-omega * (last_delta @ diff) / dd, 0.1, 10.0))
+            last_delta = delta.copy()
         model.du.x.array[:] -= omega * delta if it > 0 else delta
     return dict(converged=False, iterations=settings.max_iterations, residual=res, dem_steps=dem_steps,
                 reason=f"no convergence in {settings.max_iterations} iterations (residual {res:.3e})")
@@ -163,7 +172,8 @@ def run(model, material, settings, increment, target_strain=None, n_steps=None, 
             h = min(h, target_strain - state.axial_strain)
         cutbacks, dem_steps = 0, 0
         while True:
-            result = newton_step(model, material, h, settings, on_iteration, step, cutbacks, nominal=increment)
+            result = newton_step(model, material, h, settings, on_iteration, step, cutbacks, nominal=increment,
+                                 previous=state.residual)
             dem_steps += result["dem_steps"]
             if result["converged"]:
                 break
@@ -180,6 +190,7 @@ def run(model, material, settings, increment, target_strain=None, n_steps=None, 
             h *= settings.cutback_factor
 
         material.commit()
+        state.residual = result["residual_vector"]
         state.strain = state.strain + model.strain_increment()
         model.move_mesh()
         stress = result["stress"]
@@ -230,7 +241,8 @@ def save_checkpoint(directory, model, material, state):
     os.makedirs(tmp)
     rec = {f"record_{k}": np.array([r[k] for r in state.records]) for k in RECORD_FIELDS}
     np.savez(os.path.join(tmp, "fem.npz"), coordinates=model.coordinates(), strain=state.strain,
-             step=state.step, axial_strain=state.axial_strain, step_size=state.step_size, **rec)
+             step=state.step, axial_strain=state.axial_strain, step_size=state.step_size,
+             residual=np.zeros(0) if state.residual is None else state.residual, **rec)
     material.save_state(tmp)
     os.rename(tmp, final)
     for old in sorted(_complete_checkpoints(directory))[:-2]:
@@ -257,6 +269,7 @@ def load_checkpoint(path, model, material):
         n = int(z["step"])
         records = [{k: z[f"record_{k}"][i].item() for k in RECORD_FIELDS} for i in range(n)]
         state = State(strain=z["strain"].copy(), step_size=float(z["step_size"]), step=n,
-                      axial_strain=float(z["axial_strain"]), records=records)
+                      axial_strain=float(z["axial_strain"]), records=records,
+                      residual=z["residual"].copy() if "residual" in z and z["residual"].size else None)
     material.load_state(path)
     return state
