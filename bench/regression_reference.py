@@ -3,7 +3,7 @@
 The reduced case (2 x 4 elements, 32 RVEs of 100 disks, smooth platens, 3 % axial
 strain, continue trials) is run on packings of seeds 1, 2 and 3. Seed 1's platen curve
 is stored; the tolerances are the largest relative departures of seeds 2 and 3 from it,
-step by step, up to the peak and over the whole curve: the run-to-run variation of the
+step by step, over the first 1 %, up to the peak and over the whole curve: the run-to-run variation of the
 method itself (another packing of the same recipe), which a change that breaks the
 physics exceeds.
 
@@ -23,6 +23,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 OVERRIDES = ["geometry.nx=2", "geometry.ny=4", "loading.target_axial_strain=0.03", "material.trial_mode=continue",
              "output.fields_every=0", "output.checkpoint_every=0", "output.gauss_every=0"]
 OUT = os.path.join(ROOT, "tests", "data", "reduced_curve.json")
+EARLY = 0.01  # the first 1 % of axial strain: the seeds agree best there
 
 
 def run(seed, tmp):
@@ -46,9 +47,11 @@ def main():
     dev = [np.abs(np.interp(e, *curves[s]) / s1 - 1) for s in (2, 3)]
     spread = max(float(d.max()) for d in dev)
     pre_spread = max(float(d[pre].max()) for d in dev)
+    early_spread = max(float(d[e <= EARLY].max()) for d in dev)
     data = {"overrides": OVERRIDES, "seed": 1, "particles": 100, "axial_strain": e.tolist(),
             "platen_stress_compression_positive": s1.tolist(), "seed_spread": spread,
             "pre_peak_seed_spread": pre_spread, "peak_axial_strain": float(e[np.argmax(s1)]),
+            "early_axial_strain": EARLY, "early_seed_spread": early_spread,
             "other_seeds": {str(k): {"axial_strain": v[0].tolist(), "platen_stress": v[1].tolist()}
                             for k, v in curves.items() if k != 1}}
     with open(OUT, "w") as f:

@@ -30,14 +30,14 @@ BASE = ["geometry.nx=2", "geometry.ny=4", "loading.target_axial_strain=0.03",
 VARIANTS = {
     # tighter Newton tolerances than the defaults stall post-peak at the DEM's noise floor
     # (tried: residual_rtol 5e-3 needed 128 steps with cut-backs down to 4e-6 to reach 2.75 %)
-    "reference": ["loading.axial_strain_increment=5e-4", "material.dem_steps_per_strain=2e5"],
+    "reference": ["loading.axial_strain_increment=5e-4", "material.dem_steps_per_strain=2e5"],  # rollback, aitken
     "default": [],
     "continue": ["material.trial_mode=continue"],
-    "aitken+continue": ["newton.acceleration=aitken", "material.trial_mode=continue"],
+    "no-aitken": ["newton.acceleration=none"],
     "step=2e-3+continue": ["loading.axial_strain_increment=2e-3", "material.trial_mode=continue"],
     "rtol=2e-2+continue": ["newton.residual_rtol=2e-2", "newton.displacement_rtol=2e-2", "material.trial_mode=continue"],
     "k=5e4+continue": ["material.dem_steps_per_strain=5e4", "material.trial_mode=continue"],
-    "aitken": ["newton.acceleration=aitken"],
+    "no-aitken+continue": ["newton.acceleration=none", "material.trial_mode=continue"],
     "step=2e-3": ["loading.axial_strain_increment=2e-3"],
     "k=5e4": ["material.dem_steps_per_strain=5e4"],
     "rtol=2e-2": ["newton.residual_rtol=2e-2", "newton.displacement_rtol=2e-2"],

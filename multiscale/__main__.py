@@ -16,8 +16,9 @@ from multiscale.cases import CaseError
 
 log = logging.getLogger("multiscale")
 
-# On --resume these may differ from the run's case.toml; anything else would change the history.
-RESUME_MAY_CHANGE = ("loading.target_axial_strain", "loading.steps", "material.workers")
+# On --resume these may differ from the run's case.toml (newton.*: solver settings, e.g. to get
+# past a hard step); anything else would change the history already written.
+RESUME_MAY_CHANGE = ("loading.target_axial_strain", "loading.steps", "material.workers", "newton.")
 
 
 def build_model(case):
@@ -109,7 +110,8 @@ def _cmd_run(args):
         previous = os.path.join(out, "case.toml")
         if not os.path.isfile(previous):
             raise CaseError(f"--resume: {previous} not found")
-        changed = [k for k in cases.differences(case, cases.load(previous)) if k not in RESUME_MAY_CHANGE]
+        changed = [k for k in cases.differences(case, cases.load(previous))
+                   if not any(k == m or (m.endswith(".") and k.startswith(m)) for m in RESUME_MAY_CHANGE)]
         if changed:
             raise CaseError(f"--resume: the case differs from {previous} in {', '.join(changed)} "
                             f"(only {', '.join(RESUME_MAY_CHANGE)} may change)")

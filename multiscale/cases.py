@@ -86,8 +86,9 @@ class Newton:
     cutback_factor: float = field(_f(0.5, lo=0, hi=0.99, lo_open=True))
     divergence_factor: float = field(_f(1e3, lo=1, lo_open=True))
     # "aitken": relax each correction by Aitken's delta-squared factor (fewer iterations when the
-    # tangent is stiffer than the response, as the RVE's elastic tangent is after yield)
-    acceleration: str = field(_s("none", ("none", "aitken")))
+    # tangent is stiffer than the response, as the RVE's elastic tangent is after yield, and
+    # convergence past the peak, where plain corrections with that tangent make things worse)
+    acceleration: str = field(_s("aitken", ("none", "aitken")))
 
 
 @dataclasses.dataclass(frozen=True)

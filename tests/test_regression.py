@@ -30,6 +30,8 @@ def test_reduced_case_matches_stored_curve(tmp_path):
     e_ref, s_ref = np.array(ref["axial_strain"]), np.array(ref["platen_stress_compression_positive"])
     assert abs(e[-1] - e_ref[-1]) < 1e-9
     departure = np.abs(np.interp(e_ref, e, s) / s_ref - 1)
+    early = e_ref <= ref["early_axial_strain"]
+    assert departure[early].max() <= max(ref["early_seed_spread"], 0.01), (departure[early].max(), ref["early_seed_spread"])
     pre = e_ref <= ref["peak_axial_strain"]
     assert departure[pre].max() <= max(ref["pre_peak_seed_spread"], 0.01), (departure[pre].max(), ref)
     assert departure.max() <= max(ref["seed_spread"], 0.01), (departure.max(), ref["seed_spread"])
