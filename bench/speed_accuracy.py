@@ -25,7 +25,8 @@ from multiscale.plots import plt, read_csv
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 BASE = ["geometry.nx=2", "geometry.ny=4", "loading.target_axial_strain=0.03",
-        "material.packing=rve/rve_100.yade.bin", "output.fields_every=0", "output.checkpoint_every=0"]
+        "material.packing=rve/rve_100.yade.bin", "output.fields_every=0", "output.checkpoint_every=0",
+        "newton.carry_imbalance=true"]  # strict Newton fails past the peak for every setting tried
 # name -> overrides of the defaults; "reference" is the finest setting of every knob that has one
 VARIANTS = {
     # tighter Newton tolerances than the defaults stall post-peak at the DEM's noise floor

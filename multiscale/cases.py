@@ -24,6 +24,10 @@ def _i(default, lo=None):
     return dict(default=default, metadata=dict(kind=int, lo=lo))
 
 
+def _b(default):
+    return dict(default=default, metadata=dict(kind=bool))
+
+
 def _s(default, choices=None):
     return dict(default=default, metadata=dict(kind=str, choices=choices))
 
@@ -80,6 +84,9 @@ class Newton:
     # when it is re-evaluated unchanged), but never above residual_cap.
     noise_factor: float = field(_f(1.5, lo=1))
     residual_cap: float = field(_f(3e-2, lo=0, lo_open=True))
+    # opt-in: take a step's last iterate after max_iterations if its residual is under
+    # residual_cap, flag it (platen.csv "carried") and carry the imbalance into the next step
+    carry_imbalance: bool = field(_b(False))
     displacement_rtol: float = field(_f(1e-2, lo=0, lo_open=True))
     max_iterations: int = field(_i(30, lo=1))
     max_cutbacks: int = field(_i(5, lo=0))
@@ -126,6 +133,9 @@ def _check(section, f, value):
             raise CaseError(f"{key} must be {'>' if m['lo_open'] else '>='} {lo:g}, got {value:g}")
         if hi is not None and value > hi:
             raise CaseError(f"{key} must be <= {hi:g}, got {value:g}")
+    elif kind is bool:
+        if not isinstance(value, bool):
+            raise CaseError(f"{key} must be true or false, got {value!r}")
     elif kind is int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise CaseError(f"{key} must be an integer{_lo(m)}, got {value!r}")

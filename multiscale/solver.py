@@ -21,7 +21,8 @@ from multiscale.material import MaterialError, mandel_to_tensor
 log = logging.getLogger("multiscale")
 
 RECORD_FIELDS = ("step", "axial_strain", "platen_stress", "lateral_stress", "newton_iterations",
-                 "cutbacks", "residual", "noise_floor", "dem_steps_total", "max_unbalanced", "wall_time_s")
+                 "cutbacks", "residual", "noise_floor", "carried", "dem_steps_total", "max_unbalanced",
+                 "wall_time_s")
 
 
 class ConvergenceError(RuntimeError):
@@ -121,8 +122,13 @@ def newton_step(model, material, increment, settings, on_iteration=None, step=0,
         # du is the state the material was evaluated at; accept it when it is in
         # balance and the next correction is negligible (no extra DEM evaluation).
         tolerance = min(max(settings.residual_rtol, settings.noise_factor * floor), settings.residual_cap)
-        if it > 0 and res < tolerance and du_rel < settings.displacement_rtol:
-            return dict(converged=True, iterations=it + 1, residual=res, dem_steps=dem_steps,
+        balanced = it > 0 and res < tolerance and du_rel < settings.displacement_rtol
+        # opt-in, as in the original code past the peak: the last iterate is taken if its
+        # imbalance is under the cap, and the step is flagged as carrying it into the next
+        carried = (not balanced and settings.carry_imbalance and it == settings.max_iterations - 1
+                   and res < settings.residual_cap)
+        if balanced or carried:
+            return dict(converged=True, iterations=it + 1, residual=res, dem_steps=dem_steps, carried=carried,
                         reason="", stress=stress, floor=floor, residual_vector=model.free_residual.copy())
         # Iteration 0 is in balance before the platen moves; the first residual after
         # the prescribed increment is the reference for divergence.
@@ -189,6 +195,10 @@ def run(model, material, settings, increment, target_strain=None, n_steps=None, 
                         result["reason"], h, h * settings.cutback_factor, cutbacks, settings.max_cutbacks)
             h *= settings.cutback_factor
 
+        if result["carried"]:
+            log.warning("step %d: not in balance after %d iterations; its imbalance %.3g (under the cap %g) "
+                        "is carried into the next step (newton.carry_imbalance)", step, result["iterations"],
+                        result["residual"], settings.residual_cap)
         material.commit()
         state.residual = result["residual_vector"]
         state.strain = state.strain + model.strain_increment()
@@ -201,6 +211,7 @@ def run(model, material, settings, increment, target_strain=None, n_steps=None, 
         record = dict(step=step, axial_strain=state.axial_strain, platen_stress=model.platen_stress(),
                       lateral_stress=model.lateral_stress(stress), newton_iterations=result["iterations"],
                       cutbacks=cutbacks, residual=result["residual"], noise_floor=result["floor"],
+                      carried=int(result["carried"]),
                       dem_steps_total=dem_steps,
                       max_unbalanced=_max_unbalanced(material), wall_time_s=time.time() - t0)
         state.records.append(record)
