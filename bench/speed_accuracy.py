@@ -1,7 +1,8 @@
 """Speed against accuracy on a reduced benchmark (make speed-accuracy).
 
-The smooth biaxial case on 2 x 4 elements (32 RVEs of 100 disks) to 3 % axial
-strain, run with one knob changed at a time from the defaults, against a
+The smooth biaxial case (cases/biaxial_smooth.toml: continue trials, Aitken,
+carried imbalance past the peak) on 2 x 4 elements (32 RVEs of 100 disks) to 3 %
+axial strain, run with one knob changed at a time from those settings, against a
 reference run with the finest settings. Accuracy: relative L2 error of the
 platen stress-strain curve and the peak-stress error against the reference, and
 whether the shear-band pattern is the same. Cost: wall time and total DEM steps
@@ -29,22 +30,17 @@ BASE = ["geometry.nx=2", "geometry.ny=4", "loading.target_axial_strain=0.03",
         "newton.carry_imbalance=true"]  # strict Newton fails past the peak for every setting tried
 # name -> overrides of the defaults; "reference" is the finest setting of every knob that has one
 VARIANTS = {
-    # tighter Newton tolerances than the defaults stall post-peak at the DEM's noise floor
-    # (tried: residual_rtol 5e-3 needed 128 steps with cut-backs down to 4e-6 to reach 2.75 %)
-    "reference": ["loading.axial_strain_increment=5e-4", "material.dem_steps_per_strain=2e5"],  # rollback, aitken
+    # the finest setting of every knob that has one (continue trials, as the paper cases)
+    "reference": ["loading.axial_strain_increment=5e-4", "material.dem_steps_per_strain=2e5"],
     "default": [],
-    "continue": ["material.trial_mode=continue"],
+    "rollback": ["material.trial_mode=rollback"],
     "no-aitken": ["newton.acceleration=none"],
-    "step=2e-3+continue": ["loading.axial_strain_increment=2e-3", "material.trial_mode=continue"],
-    "rtol=2e-2+continue": ["newton.residual_rtol=2e-2", "newton.displacement_rtol=2e-2", "material.trial_mode=continue"],
-    "k=5e4+continue": ["material.dem_steps_per_strain=5e4", "material.trial_mode=continue"],
-    "no-aitken+continue": ["newton.acceleration=none", "material.trial_mode=continue"],
     "step=2e-3": ["loading.axial_strain_increment=2e-3"],
-    "k=5e4": ["material.dem_steps_per_strain=5e4"],
+    "step=5e-4": ["loading.axial_strain_increment=5e-4"],
     "rtol=2e-2": ["newton.residual_rtol=2e-2", "newton.displacement_rtol=2e-2"],
-    "step=5e-4+continue": ["loading.axial_strain_increment=5e-4", "material.trial_mode=continue"],
-    "k=2e5": ["material.dem_steps_per_strain=2e5"],
     "rtol=5e-3": ["newton.residual_rtol=5e-3"],
+    "k=5e4": ["material.dem_steps_per_strain=5e4"],
+    "k=2e5": ["material.dem_steps_per_strain=2e5"],
 }
 DEFAULT = "default"
 COLUMNS = ["variant", "overrides", "status", "wall_s", "dem_steps", "newton_iterations", "cutbacks", "steps",

@@ -278,7 +278,9 @@ def load_checkpoint(path, model, material):
     with np.load(os.path.join(path, "fem.npz")) as z:
         model.set_coordinates(z["coordinates"])
         n = int(z["step"])
-        records = [{k: z[f"record_{k}"][i].item() for k in RECORD_FIELDS} for i in range(n)]
+        # a column added since the checkpoint was written reads as 0
+        records = [{k: z[f"record_{k}"][i].item() if f"record_{k}" in z else 0 for k in RECORD_FIELDS}
+                   for i in range(n)]
         state = State(strain=z["strain"].copy(), step_size=float(z["step_size"]), step=n,
                       axial_strain=float(z["axial_strain"]), records=records,
                       residual=z["residual"].copy() if "residual" in z and z["residual"].size else None)

@@ -195,3 +195,22 @@ def test_aitken_relaxation_cuts_iterations_for_a_too_stiff_tangent():
         iterations[acc] = [r["newton_iterations"] for r in state.records]
         assert state.step == 2
     assert max(iterations["aitken"]) < 0.5 * min(iterations["none"]), iterations
+
+
+def test_carried_imbalance_is_opt_in_flagged_and_capped(tmp_path):
+    from multiscale.__main__ import build_model
+    base = ("loading.target_axial_strain=0.002", "newton.acceleration=none", "newton.residual_rtol=1e-9",
+            "newton.displacement_rtol=1e-9", "newton.max_iterations=3", "newton.max_cutbacks=0")
+    strict = tiny(*base)
+    model = build_model(strict)
+    with pytest.raises(solver.ConvergenceError):
+        solver.run(model, StiffTangent(model.n_points, 1e5), strict.newton, 1e-3, target_strain=0.002)
+    carry = tiny(*base, "newton.carry_imbalance=true", "newton.residual_cap=0.5")
+    model = build_model(carry)
+    state = solver.run(model, StiffTangent(model.n_points, 1e5), carry.newton, 1e-3, target_strain=0.002)
+    assert [r["carried"] for r in state.records] == [1, 1]
+    assert all(1e-9 < r["residual"] < 0.5 for r in state.records)
+    tight = tiny(*base, "newton.carry_imbalance=true", "newton.residual_cap=1e-9")
+    model = build_model(tight)
+    with pytest.raises(solver.ConvergenceError):  # above the cap nothing is carried
+        solver.run(model, StiffTangent(model.n_points, 1e5), tight.newton, 1e-3, target_strain=0.002)
