@@ -62,15 +62,23 @@ def cell_quads(coords, n_qp=4):
     return quads
 
 
-def shear_bands(coords, values, element_size, max_bands=3, relative_peak=0.5):
+THRESHOLD = 0.5  # band points: above median + THRESHOLD x (95th percentile - median)
+
+
+def shear_bands(coords, values, element_size, max_bands=3, relative_peak=0.2):
     """Straight shear bands in a Gauss-point field (accumulated deviatoric strain), by a Hough
     transform weighted by the excess over a threshold (midway between the median and the 95th percentile).
+
+    Bands are found one at a time; each found band's points are removed before the next
+    search, and a further band counts if its accumulator is at least ``relative_peak`` of
+    the first's (two crossed bands share their hottest points, so the second keeps about a
+    quarter of the first's weight; a single band's next candidate keeps about a tenth).
 
     Returns a list of dicts: angle_deg (inclination from the horizontal, 0..180),
     offset (m, of the line's normal), width_m, width_elements, strength (accumulator share)."""
     v = np.asarray(values, dtype=float)
     x = np.asarray(coords, dtype=float)
-    thr = np.median(v) + 0.5 * (np.percentile(v, 95) - np.median(v))  # robust to hot crossings
+    thr = np.median(v) + THRESHOLD * (np.percentile(v, 95) - np.median(v))  # robust to hot crossings
     w = np.clip(v - thr, 0.0, None)
     if not np.any(w > 0):
         return []
