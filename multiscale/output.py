@@ -78,7 +78,7 @@ def _truncate_csv(path, fields, last_step):
         rows = [r for r in csv.DictReader(fh) if int(r["step"]) <= last_step]
     tmp = path + ".tmp"
     with open(tmp, "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=fields)
+        w = csv.DictWriter(fh, fieldnames=fields, restval=0)  # columns added since: 0
         w.writeheader()
         w.writerows(rows)
     os.replace(tmp, path)

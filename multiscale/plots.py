@@ -13,7 +13,8 @@ def read_csv(path):
     with open(path, newline="") as f:
         rows = list(csv.reader(f))
     head, body = rows[0], rows[1:]
-    data = np.array([[float(x) for x in r] for r in body]) if body else np.zeros((0, len(head)))
+    # an empty cell (a column added after the row was written) reads as NaN
+    data = np.array([[float(x) if x != "" else np.nan for x in r] for r in body]) if body else np.zeros((0, len(head)))
     return {h: data[:, i] for i, h in enumerate(head)}
 
 

@@ -36,6 +36,8 @@ def case_summary(run_dir, nx, width):
         "newton_iterations_mean": float(np.mean(rec["newton_iterations"])),
         "newton_iterations_max": int(np.max(rec["newton_iterations"])),
         "cutbacks_total": int(np.sum(rec["cutbacks"])), "wall_time_s": float(np.sum(rec["wall_time_s"])),
+        "carried_steps": int(np.nansum(rec["carried"])) if "carried" in rec else 0,
+        "residual_max": float(np.nanmax(rec["residual"])),
         "dem_steps_total": int(np.sum(rec["dem_steps_total"])),
         "bands": [dict(b, inclination_deg=analysis.inclination_from_horizontal(b["angle_deg"])) for b in bands],
         "shear_strain_max": float(g["shear_strain"].max()), "gauss": g,
