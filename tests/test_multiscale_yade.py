@@ -87,8 +87,11 @@ def test_resume_equals_uninterrupted(tiny_case, tmp_path):
     a, b = rows(full / "platen.csv"), rows(part / "platen.csv")
     assert len(a) == len(b) == 3
     for x, y in zip(a, b):
-        for k in ("axial_strain", "platen_stress", "lateral_stress", "newton_iterations", "dem_steps_total"):
-            assert float(x[k]) == float(y[k]), (k, x[k], y[k])
+        # the same path (iterations, DEM steps, cut-backs) and the same numbers to round-off
+        for k in ("newton_iterations", "dem_steps_total", "cutbacks", "carried"):
+            assert x[k] == y[k], (k, x[k], y[k])
+        for k in ("axial_strain", "platen_stress", "lateral_stress", "residual"):
+            assert abs(float(x[k]) - float(y[k])) <= 1e-10 * abs(float(x[k])), (k, x[k], y[k])
 
 
 def test_missing_packing_is_a_case_error(tmp_path):
