@@ -42,5 +42,7 @@ def test_curve_errors_and_cell_quads():
     # 2x2 Gauss points of the unit square: the quads tile it exactly
     g = 0.5 + np.array([[-1, -1], [1, -1], [-1, 1], [1, 1]]) / (2 * np.sqrt(3))
     quads = analysis.cell_quads(g)
-    area = sum(0.5 * abs(np.cross(q[2] - q[0], q[3] - q[1])) for q in quads)
+    def cross(a, b):
+        return a[0] * b[1] - a[1] * b[0]
+    area = sum(0.5 * abs(cross(q[2] - q[0], q[3] - q[1])) for q in quads)
     assert abs(area - 1.0) < 1e-12
