@@ -127,7 +127,7 @@ def band_predictions(phi_deg, psi_deg):
 
 
 def platen_curve(run_dir):
-    """(axial strain, platen stress compression-positive) of a run, starting at the origin state."""
+    """(axial strain, platen stress compression-positive) of a run's converged steps."""
     d = read_csv(os.path.join(run_dir, "platen.csv"))
     return np.asarray(d["axial_strain"]), -np.asarray(d["platen_stress"])
 

@@ -32,7 +32,7 @@ def case_summary(run_dir, nx, width):
     return {
         "run": run_dir, "steps": int(len(e)), "final_axial_strain": float(e[-1]),
         "peak_stress": float(s.max()), "peak_axial_strain": float(e[np.argmax(s)]),
-        "final_stress": float(s[-1]), "initial_stiffness": float(s[0] - 1e5) / float(e[0]) if len(e) else None,
+        "final_stress": float(s[-1]),
         "newton_iterations_mean": float(np.mean(rec["newton_iterations"])),
         "newton_iterations_max": int(np.max(rec["newton_iterations"])),
         "cutbacks_total": int(np.sum(rec["cutbacks"])), "wall_time_s": float(np.sum(rec["wall_time_s"])),
