@@ -2,7 +2,7 @@
 
 This is the only module that imports dolfinx, basix, ufl or petsc4py; every call
 whose spelling depends on the dolfinx version sits in a small function below
-(tested on dolfinx 0.5.2, the 0.9 branch is written from the 0.9 API).
+(tested on dolfinx 0.5.2 here and on 0.9.0 by make test-debian13).
 
 Formulation (plane strain, updated Lagrangian, small strain within a step):
   displacement  vector serendipity degree 2 (8-node quadrilateral)
