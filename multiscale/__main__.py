@@ -86,17 +86,40 @@ def run_case(case, out_dir, resume=False, material=None, console=True):
         log.info("run %s: %d Gauss points, platens %s, confining %g Pa, increment %g, target %g",
                  out_dir, model.n_points, case.boundary.platens, case.boundary.confining_pressure,
                  lo.axial_strain_increment, lo.target_axial_strain)
-        return solver.run(model, material, solver.NewtonSettings(**dataclasses.asdict(case.newton)),
-                          lo.axial_strain_increment, target_strain=lo.target_axial_strain,
-                          n_steps=lo.steps or None, state=state, on_step=output.write_step,
-                          on_iteration=output.log_iteration, checkpoint_dir=checkpoint_dir,
-                          checkpoint_every=case.output.checkpoint_every)
+        started, output_seconds = time.perf_counter(), [0.0]
+
+        def on_step(*args):
+            t = time.perf_counter()
+            output.write_step(*args)
+            output_seconds[0] += time.perf_counter() - t
+
+        try:
+            return solver.run(model, material, solver.NewtonSettings(**dataclasses.asdict(case.newton)),
+                              lo.axial_strain_increment, target_strain=lo.target_axial_strain,
+                              n_steps=lo.steps or None, state=state, on_step=on_step,
+                              on_iteration=output.log_iteration, checkpoint_dir=checkpoint_dir,
+                              checkpoint_every=case.output.checkpoint_every)
+        finally:
+            _log_time_split(material, time.perf_counter() - started, output_seconds[0])
     finally:
         if output is not None:
             output.close()
         if own_material and material is not None:
             material.close()
         remove_logging(handlers)
+
+
+def _log_time_split(material, total, output_seconds):
+    """Where the time of the run went (RVE pools report their own timings)."""
+    t = getattr(material, "timing", None)
+    if not t or total <= 0:
+        return
+    waits = t["wall_seconds"] + t["commit_seconds"]
+    log.info("time split over %.1f s: waiting for RVE trials %.1f s (%.0f %%; DEM stepping %.1f s summed over "
+             "workers), commits %.1f s, output %.1f s (%.0f %%), FEM assembly, solves and the rest %.1f s (%.0f %%); "
+             "%d trials", total, t["wall_seconds"], 100 * t["wall_seconds"] / total, t["dem_seconds"],
+             t["commit_seconds"], output_seconds, 100 * output_seconds / total, total - waits - output_seconds,
+             100 * (total - waits - output_seconds) / total, t["trials"])
 
 
 def _cmd_run(args):
