@@ -39,14 +39,6 @@ def gauss_history(run_dir, index, keys=("void_ratio", "coordination", "fabric", 
     return {k: np.array(v) for k, v in hist.items()}
 
 
-def fabric_anisotropy(fabric):
-    """(F1 - F2) / (F1 + F2) of 2D Mandel fabric tensors."""
-    f = np.atleast_2d(fabric)
-    a, b, c = f[:, 0], f[:, 1], f[:, 2] / math.sqrt(2)
-    r = np.sqrt((0.5 * (a - b)) ** 2 + c ** 2)
-    return 2 * r / (a + b)
-
-
 def cell_quads(coords, n_qp=4):
     """One quadrilateral per Gauss point, tiling each cell: corners extrapolated from the 2x2
     Gauss points (at +-1/sqrt3 in the reference cell, so exact for parallelograms)."""

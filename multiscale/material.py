@@ -57,6 +57,12 @@ def mean_and_deviatoric(stress):
     return p, q
 
 
+def fabric_anisotropy(fabric):
+    """(F1 - F2) / (F1 + F2) of 2D Mandel fabric tensors (= q/p of the fabric): 0 isotropic."""
+    p, q = mean_and_deviatoric(fabric)
+    return np.divide(q, p, out=np.zeros_like(q), where=p != 0)
+
+
 def check_strain_increment(dstrain, n_points):
     """Validate a strain-increment array; return it as float64 (n, 3)."""
     a = np.asarray(dstrain, dtype=float)

@@ -18,7 +18,7 @@ import os
 import h5py
 import numpy as np
 
-from multiscale.material import mean_and_deviatoric
+from multiscale.material import fabric_anisotropy, mean_and_deviatoric
 from multiscale.solver import RECORD_FIELDS, shear_strain
 
 RESIDUAL_FIELDS = ("step", "attempt", "iteration", "residual", "du")
@@ -60,9 +60,7 @@ def gauss_fields(stress, strain, micro):
     for name, a in micro.items():
         a = np.asarray(a, dtype=float)
         if name == "fabric" and a.ndim == 2 and a.shape[1] == 3:
-            # (F1 - F2) / (F1 + F2) of the 2D fabric tensor: 0 isotropic, normalisation-free
-            fp, fq = mean_and_deviatoric(a)
-            out["fabric_anisotropy"] = np.divide(fq, fp, out=np.zeros_like(fq), where=fp != 0)
+            out["fabric_anisotropy"] = fabric_anisotropy(a)
         elif a.ndim == 1:
             out[name] = a
         elif a.ndim == 2:

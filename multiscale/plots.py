@@ -84,3 +84,23 @@ def plot_shear_strain(panels, png_path, label="accumulated deviatoric strain"):
     fig.savefig(png_path, dpi=120)
     plt.close(fig)
     return png_path
+
+
+def plot_micro_history(histories, title, png_path):
+    """Void ratio, coordination and fabric anisotropy against axial strain, one line per Gauss point."""
+    fig, axes = plt.subplots(1, 3, figsize=(12, 3.6))
+    fields = (("void_ratio", "void ratio"), ("coordination", "coordination number"),
+              ("fabric_anisotropy", "fabric anisotropy (F1-F2)/(F1+F2)"))
+    for label, h in histories.items():
+        for ax, (key, _) in zip(axes, fields):
+            ax.plot(100 * h["axial_strain"], h[key], label=label)
+    for ax, (_, ylabel) in zip(axes, fields):
+        ax.set_xlabel("axial strain (%)")
+        ax.set_ylabel(ylabel)
+        ax.grid(alpha=0.3)
+    axes[0].legend()
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(png_path, dpi=110)
+    plt.close(fig)
+    return png_path

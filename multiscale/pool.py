@@ -8,7 +8,6 @@ It implements the material interface of ``multiscale.material``.
 """
 import logging
 import os
-import selectors
 import signal
 import socket
 import subprocess
@@ -109,6 +108,7 @@ class RvePool:
         self._rid = 0
         self._closed = False
         self._trial = None
+        self._fresh = True  # the next trial must start from the committed state
         try:
             self._start(host, start_timeout, python or sys.executable)
             stepping = {"dem_steps_per_strain": self.k, "min_dem_steps": self.min_steps,
@@ -216,8 +216,9 @@ class RvePool:
     def evaluate(self, dstrain):
         de = check_strain_increment(dstrain, self.n_points)
         t0 = time.perf_counter()
-        head = {"continue": self.trial_mode == "continue"}
+        head = {"continue": self.trial_mode == "continue" and not self._fresh}
         reply = self._scatter("trial", [(head, {"dstrain": de[a:b]}) for a, b in self.blocks])
+        self._fresh = False
         wall = time.perf_counter() - t0
         cat = {k: np.concatenate([r[1][k] for r in reply]) for k in reply[0][1]}
         self.diagnostics = {k: cat[k] for k in ("dem_steps", "unbalanced", "contacts")}
@@ -238,9 +239,9 @@ class RvePool:
         return cat["stress"].copy(), cat["tangent"].copy()
 
     def rollback(self):
-        """Drop the pending trial: the next evaluate starts from the committed state."""
-        if self.trial_mode == "continue":
-            self._scatter("rollback", [({}, None)] * self.n_workers)
+        """Drop the pending trial: the next evaluate starts from the committed state
+        (the workers learn it with that trial, no message of its own)."""
+        self._fresh = True
         self._trial = None
 
     def commit(self):
@@ -254,6 +255,7 @@ class RvePool:
         self.timing["commits"] += 1
         self.stress, self.tangent = self._trial
         self._trial = None
+        self._fresh = True
 
     def micro_state(self):
         reply = self._scatter("state", [({}, None)] * self.n_workers)
@@ -284,6 +286,7 @@ class RvePool:
         self.stress = np.load(os.path.join(directory, "rve_stress.npy"))
         self.tangent = np.load(os.path.join(directory, "rve_tangent.npy"))
         self._trial = None
+        self._fresh = True
 
     def close(self):
         """Stop every worker: a polite shutdown, then the process groups are killed."""

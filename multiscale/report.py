@@ -16,6 +16,7 @@ import sys
 import numpy as np
 
 from multiscale import analysis, plots
+from multiscale.material import fabric_anisotropy
 
 
 def _final_checkpoint(run_dir):
@@ -48,22 +49,10 @@ def micro_figures(name, run_dir, gauss, out):
     """Evolution in/out of the band and the two final packings (drawn by YADE in a subprocess)."""
     inside, outside = int(np.argmax(gauss["shear_strain"])), int(np.argmin(gauss["shear_strain"]))
     hist = {k: analysis.gauss_history(run_dir, i) for k, i in (("in band", inside), ("outside", outside))}
-    import matplotlib.pyplot as plt
-    fig, axes = plt.subplots(1, 3, figsize=(12, 3.6))
-    for label, h in hist.items():
-        x = 100 * h["axial_strain"]
-        axes[0].plot(x, h["void_ratio"], label=label)
-        axes[1].plot(x, h["coordination"], label=label)
-        axes[2].plot(x, analysis.fabric_anisotropy(h["fabric"]), label=label)
-    for ax, t in zip(axes, ("void ratio", "coordination number", "fabric anisotropy (F1-F2)/(F1+F2)")):
-        ax.set_xlabel("axial strain (%)")
-        ax.set_ylabel(t)
-        ax.grid(alpha=0.3)
-    axes[0].legend()
-    fig.suptitle(f"{name}: Gauss point {inside} (largest shear strain) and {outside} (smallest)")
-    fig.tight_layout()
-    fig.savefig(os.path.join(out, f"micro_{name}.png"), dpi=110)
-    plt.close(fig)
+    for h in hist.values():
+        h["fabric_anisotropy"] = fabric_anisotropy(h["fabric"])
+    plots.plot_micro_history(hist, f"{name}: Gauss point {inside} (largest shear strain) and {outside} (smallest)",
+                             os.path.join(out, f"micro_{name}.png"))
     ck = _final_checkpoint(run_dir)
     pictures = []
     if ck:

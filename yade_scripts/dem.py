@@ -78,7 +78,6 @@ from yade import utils  # noqa: E402
 from yade.wrapper import (  # noqa: E402
     Bo1_Sphere_Aabb,
     ForceResetter,
-    FrictMat,
     Ig2_Sphere_Sphere_ScGeom,
     InsertionSortCollider,
     InteractionLoop,

@@ -76,7 +76,7 @@ def build_cloud(p):
     fuzz = (p["radius_max"] - p["radius_min"]) / (2 * r_mean)
     mean_sq = (p["radius_max"] ** 3 - p["radius_min"] ** 3) / (3 * (p["radius_max"] - p["radius_min"]))
     side = math.sqrt(p["particles"] * math.pi * mean_sq * 1.9)  # loose: solid fraction ~0.53
-    O.materials.append(FrictMat(p, 0.0))
+    O.materials.append(_material(p, 0.0))
     sp = pack.SpherePack()
     z = 0.5 * p["thickness"]
     n = sp.makeCloud(minCorner=(0, 0, z), maxCorner=(side, side, z), rMean=r_mean, rRelFuzz=fuzz,
@@ -94,7 +94,7 @@ def build_cloud(p):
     O.dt = p["timestep_factor"] * dem.utils.PWaveTimeStep()
 
 
-def FrictMat(p, friction):
+def _material(p, friction):
     return dem.yade.wrapper.FrictMat(young=p["young"], poisson=p["stiffness_ratio"],
                                      frictionAngle=friction, density=p["density"])
 

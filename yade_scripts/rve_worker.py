@@ -142,14 +142,15 @@ class Worker:
             n = dem.apply_strain(de[j], self.k, self.min_steps)
             # a rearrangement inside the RVE (a force chain buckling) can leave it out of
             # equilibrium: relax at zero strain rate, in chunks, only while it stays so
-            extra = 0
-            while extra < self.max_relax and dem.utils.unbalancedForce() > self.max_unbalanced:
+            extra, unb = 0, dem.utils.unbalancedForce()
+            while extra < self.max_relax and unb > self.max_unbalanced:
                 dem.run_steps(RELAX_CHUNK)
                 extra += RELAX_CHUNK
+                unb = dem.utils.unbalancedForce()
             out["dem_steps"][j] = n + extra
+            out["unbalanced"][j] = unb
             dem_time += time.perf_counter() - t
             out["stress"][j], out["tangent"][j] = dem.stress_and_tangent_yade()
-            out["unbalanced"][j] = dem.utils.unbalancedForce()
             out["contacts"][j] = O.interactions.countReal()
         return {"dem_seconds": dem_time, "trial_seconds": time.perf_counter() - t0}, out
 
@@ -219,8 +220,8 @@ class Worker:
     def _trial(self, h, arrays):
         """A trial of de (from the committed state). With continue=true and a pending
         trial, that trial's child applies only the change of de on top of its own state
-        (cheaper, path-dependent); otherwise a fresh child forks from the committed state."""
-        self._set_stepping(h)
+        (cheaper, path-dependent); otherwise a fresh child forks from the committed state.
+        The stepping parameters are those the load request set."""
         de = self._check_strain(arrays)
         t0 = time.perf_counter()
         if h.get("continue") and self.child is not None:
@@ -278,10 +279,6 @@ class Worker:
             op, rid = h.get("op"), h.get("id")
             reply = {"op": "ok", "id": rid, "pid": os.getpid()}
             try:
-                if op == "rollback":  # drop the pending trial; the next one starts from the committed state
-                    self._discard_child()
-                    self.chan.send(reply)
-                    continue
                 if op == "shutdown":
                     self._discard_child()
                     self.chan.send(reply)
