@@ -56,7 +56,7 @@ figures: | setup
 paper: rve rve-biaxial biaxial-smooth biaxial-rough
 	$(MAKE) figures
 
-speed-accuracy: rve/rve_100.yade.bin
+speed-accuracy: rve/rve_100.yade.bin rve/rve_200.yade.bin rve/rve_400.yade.bin
 	$(PY) -m bench.speed_accuracy
 
 bench-rve: rve/rve_400.yade.bin

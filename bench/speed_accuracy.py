@@ -1,7 +1,7 @@
 """Speed against accuracy on a reduced benchmark (make speed-accuracy).
 
 The smooth biaxial case (cases/biaxial_smooth.toml: continue trials, Aitken,
-carried imbalance past the peak) on 2 x 4 elements (32 RVEs of 100 disks) to 3 %
+the displacement criterion with the residual capped) on 2 x 4 elements (32 RVEs of 100 disks) to 3 %
 axial strain, run with one knob changed at a time from those settings, against a
 reference run with the finest settings. Accuracy: relative L2 error of the
 platen stress-strain curve and the peak-stress error against the reference, and
@@ -21,27 +21,38 @@ import time
 
 import numpy as np
 
-from multiscale import analysis
+from multiscale import analysis, cases
 from multiscale.plots import plt, read_csv
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 BASE = ["geometry.nx=2", "geometry.ny=4", "loading.target_axial_strain=0.03",
-        "material.packing=rve/rve_100.yade.bin", "output.fields_every=0", "output.checkpoint_every=0",
-        "newton.carry_imbalance=true"]  # strict Newton fails past the peak for every setting tried
-# name -> overrides of the defaults; "reference" is the finest setting of every knob that has one
+        "material.packing=rve/rve_100.yade.bin", "output.fields_every=0", "output.checkpoint_every=0"]
+# name -> overrides of the paper cases' settings
 VARIANTS = {
     # the finest setting of every knob that has one (continue trials, as the paper cases)
-    "reference": ["loading.axial_strain_increment=5e-4", "material.dem_steps_per_strain=2e5"],
+    "reference": ["loading.axial_strain_increment=5e-4", "material.dem_steps_per_strain=2e5",
+                  "newton.displacement_rtol=5e-3"],
     "default": [],
     "rollback": ["material.trial_mode=rollback"],
     "no-aitken": ["newton.acceleration=none"],
+    "anderson": ["newton.acceleration=anderson"],
+    "criterion=residual": ["newton.criterion=residual", "newton.residual_cap=0.03"],
+    "fixed-3-iterations": ["newton.max_iterations=3"],
+    "tangent=initial": ["material.tangent=initial"],
+    "skip=1e-6": ["material.skip_strain_change=1e-6"],
+    "skip=1e-5": ["material.skip_strain_change=1e-5"],
     "step=2e-3": ["loading.axial_strain_increment=2e-3"],
     "step=5e-4": ["loading.axial_strain_increment=5e-4"],
-    "rtol=2e-2": ["newton.residual_rtol=2e-2", "newton.displacement_rtol=2e-2"],
-    "rtol=5e-3": ["newton.residual_rtol=5e-3"],
+    "drtol=2e-2": ["newton.displacement_rtol=2e-2"],
+    "drtol=5e-3": ["newton.displacement_rtol=5e-3"],
     "k=5e4": ["material.dem_steps_per_strain=5e4"],
     "k=2e5": ["material.dem_steps_per_strain=2e5"],
+    "rve=200": ["material.packing=rve/rve_200.yade.bin"],
+    "rve=400": ["material.packing=rve/rve_400.yade.bin"],
+    "mesh=4x8": ["geometry.nx=4", "geometry.ny=8"],
 }
+# the RVE size and the mesh change the problem itself: compared with the reference of the
+# 2 x 4, 100-disk problem they show what the model choice moves, not a solver error
 DEFAULT = "default"
 COLUMNS = ["variant", "overrides", "status", "wall_s", "dem_steps", "newton_iterations", "cutbacks", "steps",
            "l2_error", "peak_error", "bands", "band_inclinations_deg", "same_band_pattern"]
@@ -106,7 +117,8 @@ def main(argv=None):
 
 def _band_input(run_dir):
     g = analysis.load_gauss(run_dir)
-    return g["coordinates"], g["shear_strain"], 0.05 / 2
+    case = cases.load(os.path.join(run_dir, "case.toml"))
+    return g["coordinates"], g["shear_strain"], case.geometry.width / case.geometry.nx
 
 
 def _same_pattern(ref, other, tol_deg=10.0):

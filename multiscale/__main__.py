@@ -17,8 +17,9 @@ from multiscale.cases import CaseError
 log = logging.getLogger("multiscale")
 
 # On --resume these may differ from the run's case.toml (newton.*: solver settings, e.g. to get
-# past a hard step); anything else would change the history already written.
-RESUME_MAY_CHANGE = ("loading.target_axial_strain", "loading.steps", "material.workers", "newton.")
+# past a hard step, or more relaxation for RVEs); anything else would change the history written.
+RESUME_MAY_CHANGE = ("loading.target_axial_strain", "loading.steps", "material.workers",
+                     "material.max_relax_steps", "newton.")
 
 
 def build_model(case):
@@ -53,7 +54,8 @@ def build_material(case, n_points):
     try:
         pool = RvePool(m.packing, n_points, workers=m.workers or None, dem_steps_per_strain=m.dem_steps_per_strain,
                        min_dem_steps=m.min_dem_steps, trial_mode=m.trial_mode, max_unbalanced=m.max_unbalanced,
-                       max_relax_steps=m.max_relax_steps)
+                       max_relax_steps=m.max_relax_steps, tangent=m.tangent, probe_strain=m.probe_strain,
+                       skip_below=m.skip_strain_change)
     except ValueError as exc:  # e.g. a packing whose time step is unstable
         raise CaseError(f"material.packing: {exc}") from exc
     log.info("RVE pool: %d RVEs on %d workers (process groups %s)", n_points, pool.n_workers,
@@ -117,9 +119,9 @@ def _log_time_split(material, total, output_seconds):
     waits = t["wall_seconds"] + t["commit_seconds"]
     log.info("time split over %.1f s: waiting for RVE trials %.1f s (%.0f %%; DEM stepping %.1f s summed over "
              "workers), commits %.1f s, output %.1f s (%.0f %%), FEM assembly, solves and the rest %.1f s (%.0f %%); "
-             "%d trials", total, t["wall_seconds"], 100 * t["wall_seconds"] / total, t["dem_seconds"],
+             "%d trials, %d RVE runs skipped as unchanged", total, t["wall_seconds"], 100 * t["wall_seconds"] / total, t["dem_seconds"],
              t["commit_seconds"], output_seconds, 100 * output_seconds / total, total - waits - output_seconds,
-             100 * (total - waits - output_seconds) / total, t["trials"])
+             100 * (total - waits - output_seconds) / total, t["trials"], t.get("skipped", 0))
 
 
 def _cmd_run(args):

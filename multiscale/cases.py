@@ -72,6 +72,13 @@ class Material:
     max_unbalanced: float = field(_f(0.02, lo=0, lo_open=True))
     # extra DEM steps (zero strain rate) an RVE above max_unbalanced may take to settle
     max_relax_steps: int = field(_i(1000, lo=0))
+    # continue trials: an RVE whose strain increment changed by at most this (largest Mandel
+    # component) since it last ran keeps its stress and tangent, unstepped; 0 = always run
+    skip_strain_change: float = field(_f(0.0, lo=0))
+    # "kr": each trial's Kruyt-Rothenburg tangent (eq. 1); "initial": the tangent at load, kept;
+    # "perturbation": measured on each trial state by three probes of probe_strain
+    tangent: str = field(_s("kr", ("kr", "initial", "perturbation")))
+    probe_strain: float = field(_f(1e-4, lo=0, hi=0.05, lo_open=True))
     young: float = field(_f(1e8, lo=0, lo_open=True))
     poisson: float = field(_f(0.3, lo=-1, hi=0.4999, lo_open=True))
 
@@ -88,6 +95,10 @@ class Newton:
     # residual_cap, flag it (platen.csv "carried") and carry the imbalance into the next step
     carry_imbalance: bool = field(_b(False))
     displacement_rtol: float = field(_f(1e-2, lo=0, lo_open=True))
+    # "residual": in balance (residual tolerance above) and the correction under displacement_rtol;
+    # "displacement": the correction alone, as in Guo & Zhao's code, with the residual under
+    # residual_cap (past the peak the DEM's own scatter keeps it above residual_rtol)
+    criterion: str = field(_s("residual", ("residual", "displacement")))
     max_iterations: int = field(_i(30, lo=1))
     max_cutbacks: int = field(_i(5, lo=0))
     cutback_factor: float = field(_f(0.5, lo=0, hi=0.99, lo_open=True))
@@ -95,7 +106,8 @@ class Newton:
     # "aitken": relax each correction by Aitken's delta-squared factor (fewer iterations when the
     # tangent is stiffer than the response, as the RVE's elastic tangent is after yield, and
     # convergence past the peak, where plain corrections with that tangent make things worse)
-    acceleration: str = field(_s("aitken", ("none", "aitken")))
+    acceleration: str = field(_s("aitken", ("none", "aitken", "anderson")))
+    anderson_depth: int = field(_i(5, lo=1))  # corrections Anderson mixing remembers
 
 
 @dataclasses.dataclass(frozen=True)
@@ -179,6 +191,9 @@ def _cross_check(case):
     if case.geometry.mesh_file == "" and case.boundary.platens == "smooth" and case.geometry.nx % 2:
         raise CaseError(f"geometry.nx must be even with smooth platens (the bottom-centre node "
                         f"is fixed in x), got {case.geometry.nx}")
+    if case.material.skip_strain_change > 0 and case.material.trial_mode != "continue":
+        raise CaseError("material.skip_strain_change must be 0 unless material.trial_mode is 'continue' "
+                        f"(a rollback trial has no previous answer to keep), got {case.material.skip_strain_change:g}")
     if case.loading.axial_strain_increment > case.loading.target_axial_strain:
         raise CaseError("loading.axial_strain_increment must be <= loading.target_axial_strain, got "
                         f"{case.loading.axial_strain_increment:g} > {case.loading.target_axial_strain:g}")

@@ -31,6 +31,11 @@ class MaterialError(RuntimeError):
     (e.g. RVEs far from quasi-static equilibrium): the run must stop and say what to change."""
 
 
+class TrialError(MaterialError):
+    """This trial has no usable answer, but a smaller increment may (e.g. an RVE that a
+    Newton iterate's strain tore apart): the step is cut back, not the run stopped."""
+
+
 def tensor_to_mandel(t):
     """(..., 2, 2) symmetric tensors -> (..., 3) Mandel vectors."""
     t = np.asarray(t, dtype=float)

@@ -17,12 +17,13 @@ import time
 import numpy as np
 
 from multiscale import protocol
-from multiscale.material import MaterialError, check_strain_increment
+from multiscale.material import MaterialError, TrialError, check_strain_increment
 
 log = logging.getLogger("multiscale")
 
 
 TRIAL_MODES = ("rollback", "continue")
+TANGENTS = ("kr", "initial", "perturbation")
 
 
 class WorkerError(RuntimeError):
@@ -60,7 +61,8 @@ def _project_root():
 
 class RvePool:
     def __init__(self, packing, n_points, workers=None, dem_steps_per_strain=1e5, min_dem_steps=2,
-                 trial_mode="rollback", max_unbalanced=0.02, max_relax_steps=1000, host="127.0.0.1",
+                 trial_mode="rollback", max_unbalanced=0.02, max_relax_steps=1000, tangent="kr", probe_strain=1e-4, skip_below=0.0,
+                 host="127.0.0.1",
                  start_timeout=120.0, python=None):
         """trial_mode "rollback": every trial starts from the committed state (exact);
         "continue": a trial within a load step continues the previous one, applying only
@@ -69,7 +71,22 @@ class RvePool:
         ratio by its strain increment relaxes at zero strain rate for up to max_relax_steps
         extra DEM steps; if it is still out of equilibrium the trial raises MaterialError
         (a smaller increment would not help: the strain rate, set by dem_steps_per_strain,
-        is the cause)."""
+        is the cause).
+        tangent "kr": each trial's Kruyt-Rothenburg tangent; "initial": the tangent every RVE had
+        when it was loaded, kept for the whole run (no contact-list work, a constant stiffness);
+        "perturbation": measured on each trial state by three probes of probe_strain (3 extra DEM
+        runs of k * probe_strain steps per RVE and trial, in forked copies).
+        skip_below: continue trials only; an RVE whose strain increment changed by at most this
+        (largest Mandel component) since it last ran is not stepped and keeps its answer."""
+        if not skip_below >= 0 or (skip_below > 0 and trial_mode != "continue"):
+            raise ValueError(f"skip_below must be >= 0, and 0 unless trial_mode is 'continue', got {skip_below}")
+        self.skip_below = float(skip_below)
+        if tangent not in TANGENTS:
+            raise ValueError(f"tangent must be one of {TANGENTS}, got {tangent!r}")
+        self.tangent_kind = tangent
+        if not 0 < probe_strain < 0.1:
+            raise ValueError(f"probe_strain must be in (0, 0.1), got {probe_strain}")
+        self.probe_strain = float(probe_strain)
         if not (isinstance(max_relax_steps, int) and max_relax_steps >= 0):
             raise ValueError(f"max_relax_steps must be an integer >= 0, got {max_relax_steps!r}")
         self.max_relax_steps = max_relax_steps
@@ -104,7 +121,7 @@ class RvePool:
         self.diagnostics = {}
         self.timing = dict.fromkeys(("dem_seconds", "trial_seconds", "discard_seconds", "fork_seconds",
                                      "wall_seconds", "commit_seconds"), 0.0)
-        self.timing.update(trials=0, commits=0)
+        self.timing.update(trials=0, commits=0, skipped=0)
         self._rid = 0
         self._closed = False
         self._trial = None
@@ -112,10 +129,13 @@ class RvePool:
         try:
             self._start(host, start_timeout, python or sys.executable)
             stepping = {"dem_steps_per_strain": self.k, "min_dem_steps": self.min_steps,
-                        "max_unbalanced": self.max_unbalanced, "max_relax_steps": self.max_relax_steps}
+                        "max_unbalanced": self.max_unbalanced, "max_relax_steps": self.max_relax_steps,
+                        "skip_below": self.skip_below,
+                        "probe_strain": self.probe_strain if tangent == "perturbation" else 0.0}
             reply = self._scatter("load", [(dict(stepping, paths=paths[a:b]), None) for a, b in self.blocks])
             self.stress = np.concatenate([r[1]["stress"] for r in reply])
             self.tangent = np.concatenate([r[1]["tangent"] for r in reply])
+            self.initial_tangent = self.tangent.copy()
             self._check_timestep(reply, paths)
         except BaseException:
             self.close()
@@ -226,8 +246,16 @@ class RvePool:
             self.timing[k] += sum(r[0][k] for r in reply)
         self.timing["wall_seconds"] += wall
         self.timing["trials"] += 1
+        self.timing["skipped"] += sum(r[0].get("skipped", 0) for r in reply)
+        if self.tangent_kind == "initial":
+            cat["tangent"] = self.initial_tangent
         self._trial = (cat["stress"], cat["tangent"])
         unb = cat["unbalanced"]
+        apart = np.flatnonzero(np.isnan(unb))  # YADE's ratio is NaN without a single contact
+        if apart.size:
+            i = int(apart[0])
+            raise TrialError(f"{apart.size} RVEs lost every contact in the trial (first at Gauss point {i}, "
+                             f"strain increment {de[i].round(6).tolist()})")
         bad = np.flatnonzero(~(unb <= self.max_unbalanced))
         if bad.size:
             i = int(bad[np.argmax(np.nan_to_num(unb[bad], nan=np.inf))])
@@ -277,6 +305,7 @@ class RvePool:
                                                   for i in range(self.n_points)])
         np.save(os.path.join(directory, "rve_stress.npy"), self.stress)
         np.save(os.path.join(directory, "rve_tangent.npy"), self.tangent)
+        np.save(os.path.join(directory, "rve_initial_tangent.npy"), self.initial_tangent)
 
     def load_state(self, directory):
         """Replace every RVE by the packing a save_state wrote (resume from a checkpoint)."""
@@ -285,6 +314,9 @@ class RvePool:
         # the tangent the run had, not eq. (1) re-evaluated at load, so a resume repeats the run
         self.stress = np.load(os.path.join(directory, "rve_stress.npy"))
         self.tangent = np.load(os.path.join(directory, "rve_tangent.npy"))
+        initial = os.path.join(directory, "rve_initial_tangent.npy")
+        if os.path.isfile(initial):  # checkpoints written before the option have none
+            self.initial_tangent = np.load(initial)
         self._trial = None
         self._fresh = True
 

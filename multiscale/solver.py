@@ -16,7 +16,7 @@ import time
 import numpy as np
 
 from multiscale.cases import Newton
-from multiscale.material import MaterialError, mandel_to_tensor
+from multiscale.material import MaterialError, TrialError, mandel_to_tensor
 
 log = logging.getLogger("multiscale")
 
@@ -91,12 +91,13 @@ def newton_step(model, material, increment, settings, on_iteration=None, step=0,
     reference = None
     res = np.inf
     omega, last_delta = 1.0, None  # Aitken relaxation factor and the last free correction
+    history = []                   # Anderson: (iterate, correction) pairs, newest last
     for it in range(settings.max_iterations):
         try:
             stress, tangent = material.evaluate(model.strain_increment())
         except MaterialError as exc:
             return dict(converged=False, iterations=it + 1, residual=res, dem_steps=dem_steps,
-                        reason=str(exc), fatal=True)
+                        reason=str(exc), fatal=not isinstance(exc, TrialError))
         dem_steps += _dem_steps(material)
         if not (np.all(np.isfinite(stress)) and np.all(np.isfinite(tangent))):
             return dict(converged=False, iterations=it + 1, residual=res, dem_steps=dem_steps,
@@ -122,7 +123,13 @@ def newton_step(model, material, increment, settings, on_iteration=None, step=0,
         # du is the state the material was evaluated at; accept it when it is in
         # balance and the next correction is negligible (no extra DEM evaluation).
         tolerance = min(max(settings.residual_rtol, settings.noise_factor * floor), settings.residual_cap)
-        balanced = it > 0 and res < tolerance and du_rel < settings.displacement_rtol
+        moved_little = du_rel < settings.displacement_rtol
+        if settings.criterion == "displacement":
+            # the paper's criterion: the iterate no longer moves; the residual left is the
+            # DEM's chaotic response to tiny strain changes, bounded by residual_cap
+            balanced = it > 0 and moved_little and res < settings.residual_cap
+        else:
+            balanced = it > 0 and moved_little and res < tolerance
         # opt-in, as in the original code past the peak: the last iterate is taken if its
         # imbalance is under the cap, and the step is flagged as carrying it into the next
         carried = (not balanced and settings.carry_imbalance and it == settings.max_iterations - 1
@@ -137,6 +144,20 @@ def newton_step(model, material, increment, settings, on_iteration=None, step=0,
         elif it > 1 and res > settings.divergence_factor * reference:
             return dict(converged=False, iterations=it + 1, residual=res, dem_steps=dem_steps,
                         reason=f"residual diverged ({res:.3e} > {settings.divergence_factor:g} x {reference:.3e})")
+        if settings.acceleration == "anderson" and it > 0:
+            # Anderson mixing over the last corrections: a multi-secant update of the stiff RVE
+            # tangent, which also finds the soft (localizing) modes that one Aitken factor cannot
+            x, f = model.du.x.array.copy(), -delta
+            history.append((x, f))
+            del history[:-settings.anderson_depth - 1]
+            step_vec = f
+            if len(history) > 1:
+                xs, fs = (np.array([h[k] for h in history]) for k in (0, 1))
+                dx, df = np.diff(xs, axis=0).T, np.diff(fs, axis=0).T
+                gamma = np.linalg.lstsq(df, f, rcond=1e-10)[0]
+                step_vec = f - (dx + df) @ gamma
+            model.du.x.array[:] += step_vec
+            continue
         if settings.acceleration == "aitken" and it > 0:
             # Aitken's delta-squared on the corrections: the RVE (elastic) tangent is stiffer than
             # the material's response, so plain corrections fall short by a steady ratio

@@ -1,8 +1,9 @@
 """Physics regression: the reduced biaxial case reproduces its stored platen curve.
 
-The tolerance is the measured seed-to-seed variation of the method (bench/regression_reference.py):
-a packing of another seed departs from the stored curve by that much; a change that breaks the
-physics (sign, notation, boundary conditions, contact law) departs by far more."""
+The tolerance is what physics-neutral perturbations of the run (1 % more or fewer DEM steps
+per unit strain) move the chaotic DEM curve, times 1.5 (bench/regression_reference.py); a
+change that breaks the physics (sign, notation, boundary conditions, contact law, the stress
+lag of the DEM step) departs by far more."""
 import json
 import os
 import subprocess
@@ -31,9 +32,7 @@ def test_reduced_case_matches_stored_curve(tmp_path):
     assert abs(e[-1] - e_ref[-1]) < 1e-9
     departure = np.abs(np.interp(e_ref, e, s) / s_ref - 1)
     early = e_ref <= ref["early_axial_strain"]
-    assert departure[early].max() <= max(ref["early_seed_spread"], 0.01), (departure[early].max(), ref["early_seed_spread"])
-    pre = e_ref <= ref["peak_axial_strain"]
-    assert departure[pre].max() <= max(ref["pre_peak_seed_spread"], 0.01), (departure[pre].max(), ref)
-    assert departure.max() <= max(ref["seed_spread"], 0.01), (departure.max(), ref["seed_spread"])
+    assert departure[early].max() <= max(ref["early_tolerance"], 0.005), (departure[early].max(), ref["early_tolerance"])
+    assert departure.max() <= max(ref["tolerance"], 0.005), (departure.max(), ref["tolerance"])
     # and the curve has the shape of dense sand: a rise from the confinement to a clear peak
     assert s.max() > 2.2e5 and s[0] > 1.05e5

@@ -115,6 +115,33 @@ def test_convergence_error_when_cutbacks_run_out_leaves_files_intact(tmp_path):
         assert float(z["axial_strain"]) == pytest.approx(2e-3)
 
 
+class FailsFirst(NanFirst):
+    """Raises ``error`` in its first evaluation, then behaves."""
+
+    def __init__(self, n, p, error):
+        super().__init__(n, p)
+        self.error = error
+
+    def evaluate(self, de):
+        if self.calls == 0:
+            self.calls += 1
+            raise self.error
+        return super().evaluate(de)
+
+
+def test_a_trial_error_is_cut_back_and_a_material_error_stops_at_once():
+    from multiscale.material import MaterialError, TrialError
+    case = tiny("loading.target_axial_strain=0.002")
+    model = build_model(case)
+    state = solver.run(model, FailsFirst(model.n_points, 1e5, TrialError("an RVE came apart")), case.newton,
+                       1e-3, target_strain=0.002)
+    assert [r["cutbacks"] for r in state.records][0] == 1 and state.axial_strain == pytest.approx(0.002)
+    model = build_model(case)
+    with pytest.raises(solver.ConvergenceError, match="would not help.*too fast"):
+        solver.run(model, FailsFirst(model.n_points, 1e5, MaterialError("too fast")), case.newton, 1e-3,
+                   target_strain=0.002)
+
+
 def test_cli_exit_1_on_non_convergence(tmp_path, capsys):
     # max_iterations=1 can never converge (the first iteration only imposes the increment).
     out = str(tmp_path / "run")
@@ -183,10 +210,10 @@ class StiffTangent:
         return getattr(self.inner, name)
 
 
-def test_aitken_relaxation_cuts_iterations_for_a_too_stiff_tangent():
+def test_aitken_and_anderson_cut_iterations_for_a_too_stiff_tangent():
     from multiscale.__main__ import build_model
     iterations = {}
-    for acc in ("none", "aitken"):
+    for acc in ("none", "aitken", "anderson"):
         case = tiny("loading.target_axial_strain=0.002", f"newton.acceleration={acc}",
                     "newton.residual_rtol=1e-8", "newton.displacement_rtol=1e-8", "newton.max_iterations=60")
         model = build_model(case)
@@ -195,6 +222,28 @@ def test_aitken_relaxation_cuts_iterations_for_a_too_stiff_tangent():
         iterations[acc] = [r["newton_iterations"] for r in state.records]
         assert state.step == 2
     assert max(iterations["aitken"]) < 0.5 * min(iterations["none"]), iterations
+    assert max(iterations["anderson"]) < 0.5 * min(iterations["none"]), iterations
+
+
+def test_displacement_criterion_accepts_a_still_iterate_under_the_cap_only():
+    """criterion = "displacement" takes a step once the correction is small, whatever residual
+    is left under residual_cap; "residual" also asks for residual_rtol (1e-12, out of reach)."""
+    from multiscale.__main__ import build_model
+    base = ("loading.target_axial_strain=0.002", "newton.acceleration=none", "newton.residual_rtol=1e-12",
+            "newton.displacement_rtol=1e-2", "newton.max_iterations=10", "newton.max_cutbacks=0")
+    results = {}
+    for crit, cap in (("residual", 0.5), ("displacement", 0.5), ("displacement", 1e-9)):
+        case = tiny(*base, f"newton.criterion={crit}", f"newton.residual_cap={cap}")
+        model = build_model(case)
+        try:
+            results[crit, cap] = solver.run(model, StiffTangent(model.n_points, 1e5), case.newton, 1e-3,
+                                            target_strain=0.002).records
+        except solver.ConvergenceError:
+            results[crit, cap] = None
+    assert results["residual", 0.5] is None and results["displacement", 1e-9] is None
+    records = results["displacement", 0.5]
+    assert [r["step"] for r in records] == [1, 2]
+    assert all(1e-12 < r["residual"] < 0.5 and r["carried"] == 0 for r in records)
 
 
 def test_carried_imbalance_is_opt_in_flagged_and_capped(tmp_path):

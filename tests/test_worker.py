@@ -85,7 +85,7 @@ def test_rollback_is_exact_and_commit_continues(rve60):
         np.testing.assert_array_equal(pool.stress, s1)
         s4, _ = pool.evaluate(de)
         pool.commit()
-        assert pool.diagnostics["dem_steps"].tolist() == [100, 100, 100]
+        assert pool.diagnostics["dem_steps"].tolist() == [101, 101, 101]  # 100 strained, 1 at rest
     # the same two increments applied in one process, without any rollback machinery
     code = textwrap.dedent(f"""
         import numpy as np
@@ -99,6 +99,65 @@ def test_rollback_is_exact_and_commit_continues(rve60):
     direct = np.array([float.fromhex(x) for x in out.split()])
     np.testing.assert_array_equal(s4[0], direct)
     assert not np.allclose(s4[0], s1[0])
+
+
+def test_unchanged_rves_are_skipped_and_their_change_adds_up(rve60):
+    de = np.tile(STEP, (3, 1))
+    small, large = np.array([1e-6, 0, 0]), np.array([0, -2e-5, 0])
+    with RvePool(rve60, 3, workers=1, trial_mode="continue", skip_below=1e-5) as pool:
+        s1, t1 = pool.evaluate(de)
+        s2, t2 = pool.evaluate(de + np.array([small, large, 0 * small]))
+        assert pool.diagnostics["dem_steps"].tolist()[::2] == [0, 0] and pool.diagnostics["dem_steps"][1] > 0
+        np.testing.assert_array_equal(s2[[0, 2]], s1[[0, 2]])
+        np.testing.assert_array_equal(t2[[0, 2]], t1[[0, 2]])
+        assert not np.allclose(s2[1], s1[1])
+        s3, _ = pool.evaluate(de + np.array([small + large, large, 0 * small]))  # RVE 0 now runs all of it
+        assert pool.timing["skipped"] == 4  # RVEs 0, 2, then 1, 2
+    with RvePool(rve60, 3, workers=1, trial_mode="continue") as pool:
+        pool.evaluate(de)
+        direct, _ = pool.evaluate(de + np.array([small + large, large, 0 * small]))
+    np.testing.assert_array_equal(s3[0], direct[0])
+    with pytest.raises(ValueError, match="skip_below"):
+        RvePool(rve60, 1, workers=1, trial_mode="rollback", skip_below=1e-5)
+
+
+def test_initial_tangent_is_kept_and_a_torn_rve_is_a_trial_error(rve60):
+    from multiscale.material import TrialError
+    with RvePool(rve60, 2, workers=1, tangent="initial") as pool:
+        loaded = pool.tangent.copy()
+        s, t = pool.evaluate(np.tile(STEP, (2, 1)))
+        np.testing.assert_array_equal(t, loaded)
+        pool.commit()
+        np.testing.assert_array_equal(pool.tangent, loaded)
+        with pytest.raises(TrialError, match="lost every contact.*Gauss point 1"):
+            pool.evaluate(np.array([[0.0, 0.0, 0.0], [0.05, 0.05, 0.0]]))
+        pool.rollback()  # the committed state is intact: the next trial works
+        s2, _ = pool.evaluate(np.tile(STEP, (2, 1)))
+        assert np.all(np.isfinite(s2)) and pool.diagnostics["contacts"].min() > 0
+
+
+def test_perturbation_tangent_leaves_the_trial_state_untouched(rve60):
+    de = np.tile(STEP, (2, 1))
+    runs = {}
+    for kind, probe in (("kr", 1e-4), ("perturbation", 1e-6), ("perturbation", 1e-4)):
+        with RvePool(rve60, 2, workers=1, tangent=kind, probe_strain=probe) as pool:
+            s1, t1 = pool.evaluate(de)
+            steps = pool.diagnostics["dem_steps"].copy()
+            pool.commit()
+            s2, _ = pool.evaluate(de)
+            runs[kind, probe] = (s1, t1, s2, steps)
+    kr = runs["kr", 1e-4]
+    for probe in (1e-6, 1e-4):
+        s1, t1, s2, steps = runs["perturbation", probe]
+        np.testing.assert_array_equal(s1, kr[0])  # the probes ran in copies of the trial state
+        np.testing.assert_array_equal(s2, kr[2])
+        per_probe = {1e-6: 2 + 1, 1e-4: 10 + 1}[probe]  # min_dem_steps or k * probe, then 1 at rest
+        assert (steps - kr[3]).tolist() == [4 * per_probe] * 2  # a zero probe and three along the axes
+    # a tiny probe sees the contacts' elastic stiffness (the KR tangent); a larger one, sliding too
+    elastic, larger = runs["perturbation", 1e-6][1], runs["perturbation", 1e-4][1]
+    d = np.diagonal(kr[1], axis1=1, axis2=2)
+    np.testing.assert_allclose(np.diagonal(elastic, axis1=1, axis2=2), d, rtol=0.25)
+    assert np.all(np.diagonal(larger, axis1=1, axis2=2) < np.diagonal(elastic, axis1=1, axis2=2))
 
 
 def test_one_and_two_workers_agree(rve60):

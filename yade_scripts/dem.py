@@ -253,13 +253,17 @@ def dem_steps_for(dstrain, k, min_steps):
     return max(int(min_steps), int(math.ceil(k * float(np.max(comps)))))
 
 
-def apply_strain(dstrain, k, min_steps):
-    """Deform the periodic cell homogeneously by the Mandel strain increment over n steps.
+def apply_strain(dstrain, k, min_steps, steps=None):
+    """Deform the periodic cell homogeneously by the Mandel strain increment over n steps
+    (``steps``, or dem_steps_for), then take one step at rest. Returns the steps taken.
 
-    Returns n. The velocity gradient is reset to zero afterwards so that the
-    committed state is at rest with respect to the cell."""
-    n = dem_steps_for(dstrain, k, min_steps)
+    Contact forces are computed from the positions of the step before, so right after n
+    strained steps the stress has seen only (n-1)/n of the increment (half, for a 2-step
+    Newton correction); the step at rest, with the velocity gradient back to zero, brings in
+    the last part."""
+    n = dem_steps_for(dstrain, k, min_steps) if steps is None else int(steps)
     O.cell.velGrad = mandel_to_matrix3(np.asarray(dstrain) / (n * O.dt))
     run_steps(n)
     O.cell.velGrad = Matrix3.Zero
-    return n
+    run_steps(1)
+    return n + 1

@@ -76,6 +76,8 @@ class Worker:
         self.min_steps = 2
         self.max_unbalanced = np.inf  # relax above this unbalanced-force ratio ...
         self.max_relax = 0            # ... for at most this many extra DEM steps
+        self.skip_below = 0.0         # continue trials: an RVE whose change is this small keeps its answer
+        self.probe = 0.0              # > 0: finite-difference tangent with probes of this strain
         self.child = None         # (pid, command fd, result fd) of the pending trial
 
     # --- RVE operations (run in the process that holds the scenes) ---
@@ -119,7 +121,15 @@ class Worker:
             raise RequestError(f"max_unbalanced must be > 0, got {u!r}")
         if not isinstance(r, int) or r < 0:
             raise RequestError(f"max_relax_steps must be an integer >= 0, got {r!r}")
+        skip = h.get("skip_below", self.skip_below)
+        if not isinstance(skip, (int, float)) or not skip >= 0:
+            raise RequestError(f"skip_below must be >= 0, got {skip!r}")
         self.k, self.min_steps, self.max_unbalanced, self.max_relax = float(k), m, float(u), r
+        self.skip_below = float(skip)
+        probe = h.get("probe_strain", self.probe)
+        if not isinstance(probe, (int, float)) or not 0 <= probe < 0.1:
+            raise RequestError(f"probe_strain must be in [0, 0.1), got {probe!r}")
+        self.probe = float(probe)
 
     def _check_strain(self, arrays):
         de = arrays.get("dstrain")
@@ -130,13 +140,66 @@ class Worker:
             raise RequestError("trial: 'dstrain' contains NaN or inf")
         return de
 
-    def _compute_trial(self, de):
+    def _probe_tangent(self, rves, direction):
+        """Finite-difference tangent of the trial state of the given RVEs: column c is the stress
+        change a probe of self.probe along Mandel component c causes, signed as the trial's
+        increment (the loading branch of an incrementally nonlinear packing; compression where
+        it is zero), less the change the same steps bring without a probe (a trial state is not
+        at rest). Each run is in a forked copy, so the trial state is untouched."""
+        sign = np.where(direction[rves] > 0, 1.0, -1.0)
+        tangent = np.empty((len(rves), 3, 3))
+        steps, base = 0, None
+        for c in (None, 0, 1, 2):
+            res_r, res_w = os.pipe()
+            pid = os.fork()
+            if pid == 0:
+                os.close(res_r)
+                try:
+                    probed = np.empty((len(rves), 3))
+                    for i, j in enumerate(rves):
+                        O.switchToScene(self.scenes[j])
+                        d = np.zeros(3)
+                        if c is not None:
+                            d[c] = sign[i, c] * self.probe
+                        n = dem.apply_strain(d, self.k, self.min_steps,
+                                             steps=dem.dem_steps_for(np.full(3, self.probe), self.k, self.min_steps))
+                        probed[i] = dem.stress()
+                    _send_pipe(res_w, {"steps": n}, {"stress": probed})
+                finally:
+                    os._exit(0)
+            os.close(res_w)
+            msg = _recv_pipe(res_r)
+            os.close(res_r)
+            os.waitpid(pid, 0)
+            if msg is None:
+                raise RuntimeError("a tangent probe crashed")
+            steps += msg[0]["steps"]
+            if c is None:
+                base = msg[1]["stress"]
+                continue
+            tangent[:, :, c] = (msg[1]["stress"] - base) / (sign[:, c:c + 1] * self.probe)
+        return tangent, steps
+
+    def _compute_trial(self, de, previous=None, direction=None):
+        """Apply de[j] to every RVE j; with ``previous`` (the last trial's output), an RVE
+        whose de[j] is within skip_below of zero is not stepped and keeps its previous answer.
+        ``direction`` (the trial's whole increment, default de) signs the tangent probes.
+        Returns (head, out, stepped) with stepped the mask of RVEs that were run."""
+        direction = de if direction is None else direction
         m = len(self.scenes)
         out = {"stress": np.empty((m, 3)), "tangent": np.empty((m, 3, 3)), "dem_steps": np.empty(m, dtype=np.int64),
                "unbalanced": np.empty(m), "contacts": np.empty(m, dtype=np.int64)}
+        stepped = np.ones(m, dtype=bool)
+        if previous is not None and self.skip_below > 0:
+            stepped = np.max(np.abs(de), axis=1) > self.skip_below
         t0 = time.perf_counter()
         dem_time = 0.0
         for j, idx in enumerate(self.scenes):
+            if not stepped[j]:
+                for k in ("stress", "tangent", "unbalanced", "contacts"):
+                    out[k][j] = previous[k][j]
+                out["dem_steps"][j] = 0
+                continue
             O.switchToScene(idx)
             t = time.perf_counter()
             n = dem.apply_strain(de[j], self.k, self.min_steps)
@@ -152,7 +215,13 @@ class Worker:
             dem_time += time.perf_counter() - t
             out["stress"][j], out["tangent"][j] = dem.stress_and_tangent_yade()
             out["contacts"][j] = O.interactions.countReal()
-        return {"dem_seconds": dem_time, "trial_seconds": time.perf_counter() - t0}, out
+        if self.probe > 0 and stepped.any():
+            t = time.perf_counter()
+            out["tangent"][stepped], probe_steps = self._probe_tangent(np.flatnonzero(stepped), direction)
+            out["dem_steps"][stepped] += probe_steps
+            dem_time += time.perf_counter() - t
+        head = {"dem_seconds": dem_time, "trial_seconds": time.perf_counter() - t0, "skipped": int(m - stepped.sum())}
+        return head, out, stepped
 
     def _state(self, h):
         m = len(self.scenes)
@@ -196,11 +265,12 @@ class Worker:
 
     def _child_loop(self, de, cmd_r, res_w):
         """Body of a trial child: compute, report, then wait for commit, another trial or the end."""
-        applied = np.zeros_like(de)
+        applied, out = np.zeros_like(de), None
         while True:
             try:
-                head, out = self._compute_trial(de - applied)
-                applied = de
+                head, out, stepped = self._compute_trial(de - applied, out, direction=de)
+                # a skipped RVE's change is not applied: it adds up until it is worth a run
+                applied[stepped] = de[stepped]
             except Exception as exc:  # reported to the driver by the parent
                 head, out = {"error": f"{type(exc).__name__}: {exc}"}, {}
             _send_pipe(res_w, head, out)
