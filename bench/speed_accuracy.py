@@ -39,6 +39,7 @@ VARIANTS = {
     "criterion=residual": ["newton.criterion=residual", "newton.residual_cap=0.03"],
     "fixed-3-iterations": ["newton.max_iterations=3"],
     "tangent=initial": ["material.tangent=initial"],
+    "tangent=perturbation": ["material.tangent=perturbation"],
     "skip=1e-6": ["material.skip_strain_change=1e-6"],
     "skip=1e-5": ["material.skip_strain_change=1e-5"],
     "step=2e-3": ["loading.axial_strain_increment=2e-3"],
