@@ -8,7 +8,7 @@ SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 SEED ?= 1
 WORKERS ?= 0
 
-.PHONY: setup test demo rve rve-biaxial bench-rve biaxial-smooth biaxial-rough paper figures speed-accuracy test-debian13 clean
+.PHONY: setup test demo rve rve-biaxial bench-rve stability biaxial-smooth biaxial-rough paper figures speed-accuracy test-debian13 clean
 
 setup: .venv/.installed
 
@@ -58,6 +58,9 @@ paper: rve rve-biaxial biaxial-smooth biaxial-rough
 
 speed-accuracy: rve/rve_100.yade.bin rve/rve_200.yade.bin rve/rve_400.yade.bin
 	$(PY) -m bench.speed_accuracy
+
+stability: rve/rve_100.yade.bin rve/rve_200.yade.bin rve/rve_400.yade.bin
+	$(PY) -m bench.stability
 
 bench-rve: rve/rve_400.yade.bin
 	$(PY) -m bench.bench_rve --packing $< --out docs/bench_rve.json

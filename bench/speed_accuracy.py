@@ -59,14 +59,15 @@ COLUMNS = ["variant", "overrides", "status", "wall_s", "dem_steps", "newton_iter
            "l2_error", "peak_error", "bands", "band_inclinations_deg", "same_band_pattern"]
 
 
-def run_variant(name, overrides, out_root, case):
+def run_variant(name, overrides, out_root, case, base=BASE):
+    """Run the case with base + overrides into out_root/name, once; returns (folder, status, wall s)."""
     out = os.path.join(out_root, name.replace("+", "_").replace("=", ""))
     done = os.path.join(out, "done")
     if not os.path.isfile(done):
         if os.path.isdir(out):
             subprocess.run(["rm", "-rf", out], check=True)
         args = [sys.executable, "-m", "multiscale", "run", case, "--out", out]
-        for o in BASE + overrides:
+        for o in base + overrides:
             args += ["--set", o]
         t = time.time()
         r = subprocess.run(args, cwd=ROOT, capture_output=True, text=True)
