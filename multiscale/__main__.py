@@ -19,7 +19,7 @@ log = logging.getLogger("multiscale")
 # On --resume these may differ from the run's case.toml (newton.*: solver settings, e.g. to get
 # past a hard step, or more relaxation for RVEs); anything else would change the history written.
 RESUME_MAY_CHANGE = ("loading.target_axial_strain", "loading.steps", "material.workers",
-                     "material.max_relax_steps", "newton.")
+                     "material.max_relax_steps", "material.max_unbalanced", "newton.")
 
 
 def build_model(case):
