@@ -63,6 +63,8 @@ def main():
             "early_tolerance": MARGIN * early, "tolerance": MARGIN * overall,
             "perturbed_early_departure": early, "perturbed_departure": overall,
             "seed_early_departure": seed_early, "seed_departure": seed_overall,
+            # the same in the speed-accuracy chart's measure (relative L2 over the curve)
+            "perturbed_l2": max(analysis.curve_errors((e, s1), c)["l2"] for c in perturbed.values()),
             "curves": {k: {"axial_strain": v[0].tolist(), "platen_stress": v[1].tolist()}
                        for k, v in list(perturbed.items()) + [(f"seed {s}", c) for s, c in seeds.items()]}}
     with open(OUT, "w") as f:

@@ -14,6 +14,7 @@ under runs/speed-accuracy/ (a finished run is not re-run).
 """
 import argparse
 import csv
+import json
 import os
 import subprocess
 import sys
@@ -34,6 +35,8 @@ VARIANTS = {
                   "newton.displacement_rtol=5e-3"],
     "default": [],
     "rollback": ["material.trial_mode=rollback"],
+    "max_iterations=30": ["newton.max_iterations=30"],
+    "max_unbalanced=0.02": ["material.max_unbalanced=0.02"],
     "no-aitken": ["newton.acceleration=none"],
     "anderson": ["newton.acceleration=anderson"],
     "criterion=residual": ["newton.criterion=residual", "newton.residual_cap=0.03"],
@@ -132,8 +135,18 @@ def pareto(points):
             if not any((c2 <= c and e2 <= e) and (c2 < c or e2 < e) for c2, e2 in points)]
 
 
+def chaotic_spread():
+    """How far physics-neutral perturbations (k +- 1 %) move this very problem's curve, as measured
+    for the regression test (same mesh, packing and settings): errors below it are noise."""
+    with open(os.path.join(ROOT, "tests", "data", "reduced_curve.json")) as f:
+        ref = json.load(f)
+    same = ref["overrides"][:3] == BASE[:3]
+    return ref.get("perturbed_l2") if same else None
+
+
 def chart(rows, png):
     ok = [r for r in rows if "l2_error" in r and r["variant"] != "reference"]
+    spread = chaotic_spread()
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.8))
     for ax, cost, label in ((axes[0], "dem_steps", "total DEM steps"), (axes[1], "wall_s", "wall time (s), 2 cores")):
         pts = [(r[cost], max(r["l2_error"], 1e-5)) for r in ok]
@@ -145,10 +158,14 @@ def chart(rows, png):
             ax.annotate(r["variant"], (c, e), textcoords="offset points", xytext=(5, 4), fontsize=8)
         fr = sorted(pts[i] for i in front)
         ax.plot([p[0] for p in fr], [p[1] for p in fr], "-", color="tab:blue", lw=1, label="Pareto front")
+        if spread:
+            ax.axhspan(1e-5, spread, color="tab:gray", alpha=0.15,
+                       label=f"chaotic spread: k +- 1 % moves the curve up to {100 * spread:.1f} %")
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xlabel(label)
         ax.set_ylabel("relative L2 error of the platen curve vs reference")
+        ax.set_ylim(bottom=min(min(p[1] for p in pts) * 0.7, spread or 1))
         ax.grid(alpha=0.3, which="both")
         ax.legend(loc="upper right")
     fig.suptitle("Speed against accuracy: 2 x 4 elements, 32 RVEs of 100 disks, smooth platens, 3 % (red star: defaults)")

@@ -6,7 +6,8 @@ with one or two knobs changed; what the project did is read back from its exit s
 platen.csv and stderr:
 
 - load step too large for Newton, per tangent method: 2 steps of size h with no cut-back
-  allowed and 10 iterations (converged or not), then the same with cut-backs (recovered?);
+  allowed, 10 iterations and the strict residual criterion (converged or not), then the
+  same with cut-backs where it failed (recovered?);
 - too few DEM steps per increment: the largest unbalanced-force ratio after the first
   step's trials, and whether the relaxation brought the RVEs back or the run stopped;
 - DEM time step above the stable limit: RVE preparation with timestep_factor f;
@@ -31,7 +32,7 @@ from multiscale.plots import plt, read_csv
 
 BASE = ["geometry.nx=2", "geometry.ny=4", "material.packing=rve/rve_100.yade.bin", "output.fields_every=0",
         "output.checkpoint_every=0", "output.gauss_every=0"]
-STEPS = (1e-3, 2e-3, 4e-3, 8e-3, 1.6e-2)
+STEPS = (2e-3, 4e-3, 8e-3, 1.6e-2, 3.2e-2)
 TANGENTS = ("kr", "initial", "perturbation")
 RATES = (2e3, 5e3, 1e4, 3e4, 1e5)
 TIMESTEP_FACTORS = (0.5, 1.0, 1.2, 1.5, 2.0)
@@ -43,8 +44,8 @@ COLUMNS = ["mode", "knob", "value", "tangent", "status", "detected_as", "steps",
 def _point(runs, name, overrides):
     out, status, wall = run_variant(name, overrides, runs, "cases/biaxial_smooth.toml", base=BASE)
     row = {"status": "ok" if status == "ok" else "stopped", "detected_as": "" if status == "ok" else status}
-    if os.path.isfile(os.path.join(out, "platen.csv")) and os.path.getsize(os.path.join(out, "platen.csv")) > 100:
-        rec = read_csv(os.path.join(out, "platen.csv"))
+    rec = read_csv(os.path.join(out, "platen.csv")) if os.path.isfile(os.path.join(out, "platen.csv")) else {}
+    if len(rec.get("step", ())):
         row.update(steps=len(rec["step"]), axial_strain=round(float(rec["axial_strain"][-1]), 6),
                    newton_iterations=int(np.sum(rec["newton_iterations"])), cutbacks=int(np.sum(rec["cutbacks"])),
                    max_unbalanced=round(float(np.max(rec["max_unbalanced"])), 5),
@@ -75,7 +76,8 @@ def newton_map(runs):
                 name = f"newton_{tangent}_h{h:g}_cut{cut}"
                 row = _point(runs, name, [f"material.tangent={tangent}", f"loading.axial_strain_increment={h}",
                                           f"loading.target_axial_strain={2 * h}", "newton.max_iterations=10",
-                                          f"newton.max_cutbacks={cut}", "newton.carry_imbalance=false"])
+                                          f"newton.max_cutbacks={cut}", "newton.carry_imbalance=false",
+                                          "newton.criterion=residual", "newton.residual_cap=0.03"])
                 row.update(mode="load step too large for Newton", knob="axial_strain_increment"
                            + (" (cut-backs allowed)" if cut else " (no cut-back)"), value=h, tangent=tangent)
                 rows.append(row)
@@ -147,7 +149,8 @@ def chart(rows, png):
     ax.set_xticks(range(len(STEPS)), [f"{h:g}" for h in STEPS])
     ax.set_yticks(range(len(TANGENTS)), TANGENTS)
     ax.set_xlabel("load step (axial strain)")
-    ax.set_title("Newton, 2 steps, 10 iterations\ngreen: converges; orange: only with cut-backs; red: stops",
+    ax.set_title("Newton (residual criterion), 2 steps, 10 iterations\ngreen: converges; orange: only with "
+                 "cut-backs; red: stops",
                  fontsize=9)
     ax.set_xlim(-0.6, len(STEPS) - 0.4)
     ax.set_ylim(-0.6, len(TANGENTS) - 0.4)
