@@ -58,6 +58,11 @@ def test_unstable_time_step_is_refused(tmp_path, rve60):
                         "--out", str(tmp_path / "fast.yade.bin")], cwd=ROOT, capture_output=True, text=True)
     assert r.returncode == 1 and "above the packing's stable limit" in r.stderr and "timestep_factor" in r.stderr
     assert not (tmp_path / "fast.yade.bin").exists()
+    # a smaller step is slower to consolidate (no contact for a while), not unstable
+    slow = tmp_path / "slow.yade.bin"
+    r = subprocess.run([sys.executable, "-m", "yade_scripts.prepare_rve", "--particles", "60", "--timestep-factor", "0.5",
+                        "--out", str(slow)], cwd=ROOT, capture_output=True, text=True)
+    assert r.returncode == 0 and slow.exists(), r.stderr
     # a packing edited by hand to an unstable step is refused at load, before any trial
     bad = tmp_path / "edited.yade.bin"
     code = textwrap.dedent(f"""

@@ -118,7 +118,9 @@ def consolidate(p, log=print):
                 f"unbalanced={unb:.3g} ({time.time() - t0:.0f} s)")
         if err < p["consolidation_tolerance"] and unb < p["unbalanced_tolerance"]:
             break
-        if steps > 20000 and (max(s[0], s[1]) > 0 or not unb < 10):
+        # a blow-up leaves tension, NaN stresses or a huge unbalanced force; a ratio of NaN alone
+        # only says that no contact exists yet (a loose cloud with a small time step)
+        if steps > 20000 and (not all(map(math.isfinite, s[:2])) or max(s[0], s[1]) > 0 or unb > 10):
             raise RuntimeError(f"consolidation is numerically unstable at step {steps} (stress {s}, unbalanced "
                                f"{unb:.3g}): the DEM time step {O.dt:.3g} s is too large; lower timestep_factor "
                                f"(now {p['timestep_factor']})")
