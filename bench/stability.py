@@ -90,6 +90,7 @@ def rate_map(runs):
         for relax in (0, 1000):
             row = _point(runs, f"rate_k{k:g}_relax{relax}", [f"material.dem_steps_per_strain={k}",
                                                              f"material.max_relax_steps={relax}",
+                                                             "material.max_unbalanced=0.02",
                                                              "loading.target_axial_strain=0.003"])
             row.update(mode="too few DEM steps per increment", knob=f"dem_steps_per_strain (max_relax_steps {relax})",
                        value=k, tangent="kr")

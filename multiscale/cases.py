@@ -91,9 +91,11 @@ class Newton:
     # when it is re-evaluated unchanged), but never above residual_cap.
     noise_factor: float = field(_f(1.5, lo=1))
     residual_cap: float = field(_f(3e-2, lo=0, lo_open=True))
-    # opt-in: take a step's last iterate after max_iterations if its residual is under
-    # residual_cap, flag it (platen.csv "carried") and carry the imbalance into the next step
+    # opt-in: take a step's iterate after carry_after (or max_iterations) iterations if its residual
+    # is under residual_cap, flag it (platen.csv "carried") and carry the imbalance into the next step
     carry_imbalance: bool = field(_b(False))
+    # with carry_imbalance: carry from this iteration on (0 = only after max_iterations)
+    carry_after: int = field(_i(0, lo=0))
     displacement_rtol: float = field(_f(1e-2, lo=0, lo_open=True))
     # "residual": in balance (residual tolerance above) and the correction under displacement_rtol;
     # "displacement": the correction alone, as in Guo & Zhao's code, with the residual under

@@ -130,9 +130,12 @@ def newton_step(model, material, increment, settings, on_iteration=None, step=0,
             balanced = it > 0 and moved_little and res < settings.residual_cap
         else:
             balanced = it > 0 and moved_little and res < tolerance
-        # opt-in, as in the original code past the peak: the last iterate is taken if its
-        # imbalance is under the cap, and the step is flagged as carrying it into the next
-        carried = (not balanced and settings.carry_imbalance and it == settings.max_iterations - 1
+        # opt-in, as in the original code past the peak: from iteration carry_after on, an iterate
+        # whose imbalance is under the cap is taken, and the step is flagged as carrying it into the
+        # next. Iterating on beyond that (rather than cutting back) lets an RVE collapse that the
+        # committed state holds play out: a cut-back would start it again.
+        carry_from = min(settings.carry_after or settings.max_iterations, settings.max_iterations)
+        carried = (not balanced and settings.carry_imbalance and it >= carry_from - 1
                    and res < settings.residual_cap)
         if balanced or carried:
             return dict(converged=True, iterations=it + 1, residual=res, dem_steps=dem_steps, carried=carried,

@@ -259,6 +259,11 @@ def test_carried_imbalance_is_opt_in_flagged_and_capped(tmp_path):
     state = solver.run(model, StiffTangent(model.n_points, 1e5), carry.newton, 1e-3, target_strain=0.002)
     assert [r["carried"] for r in state.records] == [1, 1]
     assert all(1e-9 < r["residual"] < 0.5 for r in state.records)
+    early = tiny(*base[:-2], "newton.max_iterations=10", "newton.max_cutbacks=0", "newton.carry_imbalance=true",
+                 "newton.carry_after=2", "newton.residual_cap=0.5")
+    model = build_model(early)
+    state = solver.run(model, StiffTangent(model.n_points, 1e5), early.newton, 1e-3, target_strain=0.002)
+    assert [(r["newton_iterations"], r["carried"]) for r in state.records] == [(2, 1), (2, 1)]
     tight = tiny(*base, "newton.carry_imbalance=true", "newton.residual_cap=1e-9")
     model = build_model(tight)
     with pytest.raises(solver.ConvergenceError):  # above the cap nothing is carried
