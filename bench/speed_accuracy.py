@@ -35,7 +35,6 @@ VARIANTS = {
                   "newton.displacement_rtol=5e-3"],
     "default": [],
     "rollback": ["material.trial_mode=rollback"],
-    "max_iterations=30": ["newton.max_iterations=30"],
     "max_unbalanced=0.02": ["material.max_unbalanced=0.02"],
     "no-aitken": ["newton.acceleration=none"],
     "anderson": ["newton.acceleration=anderson"],
@@ -53,6 +52,7 @@ VARIANTS = {
 }
 # the RVE size and the mesh change the problem itself: compared with the reference of the
 # 2 x 4, 100-disk problem they show what the model choice moves, not a solver error
+OTHER_PROBLEM = ("rve=200", "rve=400", "mesh=4x8")  # hollow squares, not on the Pareto front
 DEFAULT = "default"
 COLUMNS = ["variant", "overrides", "status", "wall_s", "dem_steps", "newton_iterations", "cutbacks", "steps",
            "l2_error", "peak_error", "bands", "band_inclinations_deg", "same_band_pattern"]
@@ -71,6 +71,7 @@ def run_variant(name, overrides, out_root, case, base=BASE):
         t = time.time()
         r = subprocess.run(args, cwd=ROOT, capture_output=True, text=True)
         status = "ok" if r.returncode == 0 else f"failed ({r.returncode}): {r.stderr.strip().splitlines()[-1] if r.stderr.strip() else ''}"
+        os.makedirs(out, exist_ok=True)  # a case refused before the run made its folder
         with open(done, "w") as f:
             f.write(f"{status}\n{time.time() - t}\n")
     status, wall = open(done).read().splitlines()[:2]
@@ -150,12 +151,17 @@ def chart(rows, png):
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.8))
     for ax, cost, label in ((axes[0], "dem_steps", "total DEM steps"), (axes[1], "wall_s", "wall time (s), 2 cores")):
         pts = [(r[cost], max(r["l2_error"], 1e-5)) for r in ok]
-        front = set(pareto(pts))
+        same = [i for i, r in enumerate(ok) if r["variant"] not in OTHER_PROBLEM]
+        front = {same[j] for j in pareto([pts[i] for i in same])}
         for i, (r, (c, e)) in enumerate(zip(ok, pts)):
-            style = dict(marker="*", s=180, color="tab:red", zorder=3) if r["variant"] == DEFAULT else \
-                dict(marker="o", s=50, color="tab:blue" if i in front else "tab:gray", zorder=2)
+            if r["variant"] == DEFAULT:
+                style = dict(marker="*", s=180, color="tab:red", zorder=3)
+            elif r["variant"] in OTHER_PROBLEM:
+                style = dict(marker="s", s=50, facecolors="none", edgecolors="tab:purple", zorder=2)
+            else:
+                style = dict(marker="o", s=50, color="tab:blue" if i in front else "tab:gray", zorder=2)
             ax.scatter(c, e, **style)
-            ax.annotate(r["variant"], (c, e), textcoords="offset points", xytext=(5, 4), fontsize=8)
+            ax.annotate(r["variant"], (c, e), textcoords="offset points", xytext=(5, 4), fontsize=7)
         fr = sorted(pts[i] for i in front)
         ax.plot([p[0] for p in fr], [p[1] for p in fr], "-", color="tab:blue", lw=1, label="Pareto front")
         if spread:
@@ -168,7 +174,8 @@ def chart(rows, png):
         ax.set_ylim(bottom=min(min(p[1] for p in pts) * 0.7, spread or 1))
         ax.grid(alpha=0.3, which="both")
         ax.legend(loc="upper right")
-    fig.suptitle("Speed against accuracy: 2 x 4 elements, 32 RVEs of 100 disks, smooth platens, 3 % (red star: defaults)")
+    fig.suptitle("Speed against accuracy: 2 x 4 elements, 32 RVEs of 100 disks, smooth platens, 3 % "
+                 "(red star: paper cases' settings; squares: another RVE size or mesh)")
     fig.tight_layout()
     fig.savefig(png, dpi=110)
     plt.close(fig)
