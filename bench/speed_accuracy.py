@@ -174,8 +174,8 @@ def chart(rows, png):
         ax.set_ylim(bottom=min(min(p[1] for p in pts) * 0.7, spread or 1))
         ax.grid(alpha=0.3, which="both")
         ax.legend(loc="upper right")
-    fig.suptitle("Speed against accuracy: 2 x 4 elements, 32 RVEs of 100 disks, smooth platens, 3 % "
-                 "(red star: paper cases' settings; squares: another RVE size or mesh)")
+    fig.suptitle("Speed against accuracy: 2 x 4 elements, 32 RVEs of 100 disks, smooth platens, 3 %\n"
+                 "(red star: the paper cases' settings; squares: another RVE size or mesh, not on the front)")
     fig.tight_layout()
     fig.savefig(png, dpi=110)
     plt.close(fig)
