@@ -109,12 +109,16 @@ def main(argv=None):
                        band_inclinations_deg=" ".join(f"{analysis.inclination_from_horizontal(b['angle_deg']):.0f}" for b in bands),
                        same_band_pattern=_same_pattern(ref_bands, bands))
         rows.append(row)
-    with open(os.path.join(a.out, "runs.csv"), "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=COLUMNS)
-        w.writeheader()
-        w.writerows(rows)
+    write_csv(os.path.join(a.out, "runs.csv"), COLUMNS, rows)
     chart(rows, os.path.join(a.out, "chart.png"))
     print("wrote", os.path.join(a.out, "runs.csv"), "and chart.png")
+
+
+def write_csv(path, columns, rows):
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=columns)
+        w.writeheader()
+        w.writerows(rows)
 
 
 def _band_input(run_dir):

@@ -20,14 +20,13 @@ Writes docs/stability/{map.csv, map.png}; run folders go to runs/stability/ (a f
 point is not re-run).
 """
 import argparse
-import csv
 import os
 import subprocess
 import sys
 
 import numpy as np
 
-from bench.speed_accuracy import ROOT, run_variant
+from bench.speed_accuracy import ROOT, run_variant, write_csv
 from multiscale.plots import plt, read_csv
 
 BASE = ["geometry.nx=2", "geometry.ny=4", "material.packing=rve/rve_100.yade.bin", "output.fields_every=0",
@@ -198,10 +197,7 @@ def main(argv=None):
     for r in rows:
         if r["status"] != "ok":
             r["detected_as"] = _detected(r["detected_as"])
-    with open(os.path.join(a.out, "map.csv"), "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=COLUMNS)
-        w.writeheader()
-        w.writerows(rows)
+    write_csv(os.path.join(a.out, "map.csv"), COLUMNS, rows)
     chart(rows, os.path.join(a.out, "map.png"))
     print("wrote", os.path.join(a.out, "map.csv"), "and map.png")
 
