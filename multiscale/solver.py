@@ -149,7 +149,8 @@ def newton_step(model, material, increment, settings, on_iteration=None, step=0,
                         reason=f"residual diverged ({res:.3e} > {settings.divergence_factor:g} x {reference:.3e})")
         if settings.acceleration == "anderson" and it > 0:
             # Anderson mixing over the last corrections: a multi-secant update of the stiff RVE
-            # tangent, which also finds the soft (localizing) modes that one Aitken factor cannot
+            # tangent in several directions at once, where Aitken fits one factor to all
+            # (on the reduced benchmark it did not beat Aitken: docs/speed_accuracy.md)
             x, f = model.du.x.array.copy(), -delta
             history.append((x, f))
             del history[:-settings.anderson_depth - 1]
