@@ -74,8 +74,9 @@ class RvePool:
         is the cause).
         tangent "kr": each trial's Kruyt-Rothenburg tangent; "initial": the tangent every RVE had
         when it was loaded, kept for the whole run (no contact-list work, a constant stiffness);
-        "perturbation": measured on each trial state by three probes of probe_strain (3 extra DEM
-        runs of k * probe_strain steps per RVE and trial, in forked copies).
+        "perturbation": measured on each trial state by three probes of probe_strain less a
+        probe-free run (4 extra DEM runs of k * probe_strain + 1 steps per RVE and trial, each in
+        a forked copy).
         skip_below: continue trials only; an RVE whose strain increment changed by at most this
         (largest Mandel component) since it last ran is not stepped and keeps its answer."""
         if not skip_below >= 0 or (skip_below > 0 and trial_mode != "continue"):
