@@ -134,6 +134,15 @@ def softening_map(runs):
     return rows
 
 
+def _log_axes(ax, xlabel, ylabel, title):
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title, fontsize=9)
+    ax.legend(fontsize=8)
+
+
 def chart(rows, png):
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.4))
     ax = axes[0]
@@ -163,21 +172,13 @@ def chart(rows, png):
             if r["status"] != "ok":
                 ax.scatter(r["value"], 0.25, marker="x", color="tab:red", s=60)
     ax.axhline(0.02, color="k", lw=0.8, ls=":", label="max_unbalanced 0.02")
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    ax.set_xlabel("DEM steps per unit strain k")
-    ax.set_ylabel("largest unbalanced-force ratio accepted")
-    ax.set_title("quasi-static check (x: run stopped naming k)", fontsize=9)
-    ax.legend(fontsize=8)
+    _log_axes(ax, "DEM steps per unit strain k", "largest unbalanced-force ratio accepted",
+              "quasi-static check (x: run stopped naming k)")
     ax = axes[2]
     pts = [r for r in rows if r["mode"].startswith("RVE too small") and "noise_floor" in r]
     ax.plot([r["value"] for r in pts], [r["noise_floor"] for r in pts], "o-", label="median noise floor")
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    ax.set_xlabel("particles per RVE")
-    ax.set_ylabel("relative residual of a re-evaluated converged state")
-    ax.set_title("RVE size against DEM noise (to 1 %)", fontsize=9)
-    ax.legend(fontsize=8)
+    _log_axes(ax, "particles per RVE", "relative residual of a re-evaluated converged state",
+              "RVE size against DEM noise (to 1 %)")
     fig.tight_layout()
     fig.savefig(png, dpi=110)
     plt.close(fig)

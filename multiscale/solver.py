@@ -92,6 +92,7 @@ def newton_step(model, material, increment, settings, on_iteration=None, step=0,
     res = np.inf
     omega, last_delta = 1.0, None  # Aitken relaxation factor and the last free correction
     history = []                   # Anderson: (iterate, correction) pairs, newest last
+    carry_from = min(settings.carry_after or settings.max_iterations, settings.max_iterations)
     for it in range(settings.max_iterations):
         try:
             stress, tangent = material.evaluate(model.strain_increment())
@@ -134,7 +135,6 @@ def newton_step(model, material, increment, settings, on_iteration=None, step=0,
         # whose imbalance is under the cap is taken, and the step is flagged as carrying it into the
         # next. Iterating on beyond that (rather than cutting back) lets an RVE collapse that the
         # committed state holds play out: a cut-back would start it again.
-        carry_from = min(settings.carry_after or settings.max_iterations, settings.max_iterations)
         carried = (not balanced and settings.carry_imbalance and it >= carry_from - 1
                    and res < settings.residual_cap)
         if balanced or carried:
