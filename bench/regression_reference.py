@@ -22,7 +22,7 @@ import numpy as np
 from multiscale import analysis
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-OVERRIDES = ["geometry.nx=2", "geometry.ny=4", "loading.target_axial_strain=0.03",
+OVERRIDES = ["problem.nx=2", "problem.ny=4", "loading.target=0.03",
              "output.fields_every=0", "output.checkpoint_every=0", "output.gauss_every=0"]
 PERTURBATIONS = {"k+1%": ["material.dem_steps_per_strain=1.01e5"], "k-1%": ["material.dem_steps_per_strain=0.99e5"]}
 MARGIN = 1.5

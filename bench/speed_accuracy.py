@@ -26,12 +26,12 @@ from multiscale import analysis, cases
 from multiscale.plots import plt, read_csv
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-BASE = ["geometry.nx=2", "geometry.ny=4", "loading.target_axial_strain=0.03",
+BASE = ["problem.nx=2", "problem.ny=4", "loading.target=0.03",
         "material.packing=rve/rve_100.yade.bin", "output.fields_every=0", "output.checkpoint_every=0"]
 # name -> overrides of the paper cases' settings
 VARIANTS = {
     # the finest setting of every knob that has one (continue trials, as the paper cases)
-    "reference": ["loading.axial_strain_increment=5e-4", "material.dem_steps_per_strain=2e5",
+    "reference": ["loading.increment=5e-4", "material.dem_steps_per_strain=2e5",
                   "newton.displacement_rtol=5e-3"],
     "default": [],
     "rollback": ["material.trial_mode=rollback"],
@@ -43,12 +43,12 @@ VARIANTS = {
     "tangent=initial": ["material.tangent=initial"],
     "tangent=perturbation": ["material.tangent=perturbation"],
     "skip=1e-5": ["material.skip_strain_change=1e-5"],
-    "step=2e-3": ["loading.axial_strain_increment=2e-3"],
+    "step=2e-3": ["loading.increment=2e-3"],
     "drtol=5e-3": ["newton.displacement_rtol=5e-3"],
     "k=5e4": ["material.dem_steps_per_strain=5e4"],
     "rve=200": ["material.packing=rve/rve_200.yade.bin"],
     "rve=400": ["material.packing=rve/rve_400.yade.bin"],
-    "mesh=4x8": ["geometry.nx=4", "geometry.ny=8"],
+    "mesh=4x8": ["problem.nx=4", "problem.ny=8"],
 }
 # the RVE size and the mesh change the problem itself: compared with the reference of the
 # 2 x 4, 100-disk problem they show what the model choice moves, not a solver error
@@ -124,7 +124,7 @@ def write_csv(path, columns, rows):
 def _band_input(run_dir):
     g = analysis.load_gauss(run_dir)
     case = cases.load(os.path.join(run_dir, "case.toml"))
-    return g["coordinates"], g["shear_strain"], case.geometry.width / case.geometry.nx
+    return g["coordinates"], g["shear_strain"], case.problem.width / case.problem.nx
 
 
 def _same_pattern(ref, other, tol_deg=10.0):

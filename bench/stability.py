@@ -29,7 +29,7 @@ import numpy as np
 from bench.speed_accuracy import ROOT, run_variant, write_csv
 from multiscale.plots import plt, read_csv
 
-BASE = ["geometry.nx=2", "geometry.ny=4", "material.packing=rve/rve_100.yade.bin", "output.fields_every=0",
+BASE = ["problem.nx=2", "problem.ny=4", "material.packing=rve/rve_100.yade.bin", "output.fields_every=0",
         "output.checkpoint_every=0", "output.gauss_every=0"]
 STEPS = (2e-3, 4e-3, 8e-3, 1.6e-2, 3.2e-2)
 TANGENTS = ("kr", "initial", "perturbation")
@@ -73,8 +73,8 @@ def newton_map(runs):
                     rows.append(dict(rows[-1], knob=rows[-1]["knob"].replace("(no cut-back)", "(cut-backs allowed)")))
                     continue
                 name = f"newton_{tangent}_h{h:g}_cut{cut}"
-                row = _point(runs, name, [f"material.tangent={tangent}", f"loading.axial_strain_increment={h}",
-                                          f"loading.target_axial_strain={2 * h}", "newton.max_iterations=10",
+                row = _point(runs, name, [f"material.tangent={tangent}", f"loading.increment={h}",
+                                          f"loading.target={2 * h}", "newton.max_iterations=10",
                                           f"newton.max_cutbacks={cut}", "newton.carry_imbalance=false",
                                           "newton.criterion=residual", "newton.residual_cap=0.03"])
                 row.update(mode="load step too large for Newton", knob="axial_strain_increment"
@@ -90,7 +90,7 @@ def rate_map(runs):
             row = _point(runs, f"rate_k{k:g}_relax{relax}", [f"material.dem_steps_per_strain={k}",
                                                              f"material.max_relax_steps={relax}",
                                                              "material.max_unbalanced=0.02",
-                                                             "loading.target_axial_strain=0.003"])
+                                                             "loading.target=0.003"])
             row.update(mode="too few DEM steps per increment", knob=f"dem_steps_per_strain (max_relax_steps {relax})",
                        value=k, tangent="kr")
             rows.append(row)
@@ -116,7 +116,7 @@ def size_map(runs):
         if not os.path.isfile(os.path.join(ROOT, packing)):
             subprocess.run([sys.executable, "-m", "yade_scripts.prepare_rve", "--particles", str(n), "--seed", "1",
                             "--out", packing], cwd=ROOT, check=True, stdout=subprocess.DEVNULL)
-        row = _point(runs, f"size_{n}", [f"material.packing={packing}", "loading.target_axial_strain=0.01"])
+        row = _point(runs, f"size_{n}", [f"material.packing={packing}", "loading.target=0.01"])
         row.update(mode="RVE too small (noisy response)", knob="particles per RVE", value=n, tangent="kr")
         rows.append(row)
     return rows
@@ -128,7 +128,7 @@ def softening_map(runs):
         for cap in (0.1,):
             row = _point(runs, f"soft_{crit}_cap{cap:g}", [f"newton.criterion={crit}", f"newton.residual_cap={cap}",
                                                           "newton.carry_imbalance=false",
-                                                          "loading.target_axial_strain=0.05"])
+                                                          "loading.target=0.05"])
             row.update(mode="softening after the peak", knob=f"criterion {crit}, residual_cap", value=cap, tangent="kr")
             rows.append(row)
     return rows

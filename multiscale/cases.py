@@ -1,7 +1,7 @@
 """TOML case files -> validated, frozen dataclasses (and back to TOML).
 
 Every parameter has one definition here: its section, type, default and range.
-Relative paths (material.packing, geometry.mesh_file) are resolved against the
+Relative paths (material.packing, problem.mesh_file) are resolved against the
 current working directory (run from the project root); the resolved case written
 into a run folder holds absolute paths.
 """
@@ -20,8 +20,8 @@ def _f(default, lo=None, hi=None, lo_open=False):
     return dict(default=default, metadata=dict(kind=float, lo=lo, hi=hi, lo_open=lo_open))
 
 
-def _i(default, lo=None):
-    return dict(default=default, metadata=dict(kind=int, lo=lo))
+def _i(default, lo=None, hi=None):
+    return dict(default=default, metadata=dict(kind=int, lo=lo, hi=hi))
 
 
 def _b(default):
@@ -36,25 +36,45 @@ def field(spec):
     return dataclasses.field(default=spec["default"], metadata=spec["metadata"])
 
 
+# ---------------------------------------------------------------- problems
+# [problem] picks one of these by its type; each problem module (multiscale/problems/)
+# reads its own table. The load parameter the [loading] section steps is the problem's.
+
 @dataclasses.dataclass(frozen=True)
-class Geometry:
+class Biaxial:
+    """Plane-strain biaxial compression between platens, lateral pressure held constant;
+    load parameter: axial strain (compression positive)."""
+    type: str = field(_s("biaxial", ("biaxial",)))
     width: float = field(_f(0.05, lo=0, lo_open=True))
     height: float = field(_f(0.1, lo=0, lo_open=True))
     nx: int = field(_i(8, lo=1))
     ny: int = field(_i(16, lo=1))
-    mesh_file: str = field(_s(""))  # gmsh .msh; when given, width/height/nx/ny are unused
-
-
-@dataclasses.dataclass(frozen=True)
-class Boundary:
+    # gmsh .msh with physical groups bottom, top, lateral; when given, width/height/nx/ny are unused
+    mesh_file: str = field(_s(""))
     platens: str = field(_s("smooth", ("smooth", "rough")))
     confining_pressure: float = field(_f(1e5, lo=0))  # Pa, positive = compression
 
 
 @dataclasses.dataclass(frozen=True)
+class Footing:
+    """A rigid strip footing pushed into a plane-strain layer (the half x >= 0, symmetric about
+    x = 0), the free surface under a surcharge; load parameter: settlement / footing width."""
+    type: str = field(_s("footing", ("footing",)))
+    # gmsh .msh with physical groups footing, surface, symmetry, side, base (meshes/footing.geo)
+    mesh_file: str = field(_s("meshes/footing.msh"))
+    surcharge: float = field(_f(1e5, lo=0))  # Pa on the free surface, and the initial isotropic stress
+    # rough: no horizontal slip under the footing; smooth: free slip
+    interface: str = field(_s("rough", ("rough", "smooth")))
+
+
+PROBLEMS = {"biaxial": Biaxial, "footing": Footing}
+
+
+@dataclasses.dataclass(frozen=True)
 class Loading:
-    axial_strain_increment: float = field(_f(1e-3, lo=0, hi=0.5, lo_open=True))
-    target_axial_strain: float = field(_f(0.1, lo=0, hi=0.9, lo_open=True))
+    # the problem's load parameter (biaxial: axial strain; footing: settlement / footing width)
+    increment: float = field(_f(1e-3, lo=0, hi=0.5, lo_open=True))
+    target: float = field(_f(0.1, lo=0, hi=0.9, lo_open=True))
     steps: int = field(_i(0, lo=0))  # > 0: stop after this many steps even before the target
 
 
@@ -121,8 +141,7 @@ class Output:
 
 @dataclasses.dataclass(frozen=True)
 class Case:
-    geometry: Geometry = Geometry()
-    boundary: Boundary = Boundary()
+    problem: Biaxial | Footing = Biaxial()
     loading: Loading = Loading()
     material: Material = Material()
     newton: Newton = Newton()
@@ -130,6 +149,46 @@ class Case:
 
 
 SECTIONS = {f.name: f.type for f in dataclasses.fields(Case)}
+SECTIONS["problem"] = None  # by its type: PROBLEMS
+# keys of earlier case files, with where they went (named in the error)
+MOVED = {"geometry": "[problem]", "boundary": "[problem]",
+         "loading.axial_strain_increment": "loading.increment", "loading.target_axial_strain": "loading.target"}
+REQUIRED = ("problem.type", "material.type")  # nothing runs on defaults alone
+
+
+@dataclasses.dataclass(frozen=True)
+class Recipe:
+    """The RVE recipe (yade_scripts.prepare_rve): Table 1 of the paper and the consolidation
+    target. Read from a TOML [rve] table or command-line options, validated here."""
+    particles: int = field(_i(400, lo=2, hi=100000))
+    radius_min: float = field(_f(3e-3, lo=0, lo_open=True))
+    radius_max: float = field(_f(7e-3, lo=0, lo_open=True))
+    density: float = field(_f(2650.0, lo=0, lo_open=True))
+    young: float = field(_f(600e6, lo=0, lo_open=True))
+    stiffness_ratio: float = field(_f(0.8, lo=0))
+    friction: float = field(_f(0.5, lo=0, hi=math.pi / 2))  # rad
+    damping: float = field(_f(0.1, lo=0, hi=1.0))
+    thickness: float = field(_f(0.1, lo=0, lo_open=True))
+    pressure: float = field(_f(1e5, lo=0, lo_open=True))
+    seed: int = field(_i(1, lo=0, hi=2 ** 31 - 1))
+    timestep_factor: float = field(_f(1.0, lo=0, hi=10.0, lo_open=True))
+    consolidation_tolerance: float = field(_f(1e-3, lo=0, hi=1.0, lo_open=True))
+    unbalanced_tolerance: float = field(_f(1e-3, lo=0, hi=1.0, lo_open=True))
+    max_consolidation_steps: int = field(_i(400000, lo=1, hi=10 ** 9))
+
+
+def recipe(values):
+    """A dict of RVE parameters (unknown keys refused) -> validated Recipe."""
+    r = _table("rve", Recipe, values)
+    if not r.radius_min < r.radius_max:
+        raise CaseError(f"rve.radius_min ({r.radius_min:g}) must be < rve.radius_max ({r.radius_max:g})")
+    return r
+
+
+def check_section(section, values):
+    """Validate keyword values of one section (for code that takes them as arguments, e.g. the
+    RVE pool) with the same definitions as a case file; returns the dataclass."""
+    return _table(section, SECTIONS[section], values)
 
 
 def _check(section, f, value):
@@ -153,7 +212,7 @@ def _check(section, f, value):
     elif kind is int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise CaseError(f"{key} must be an integer{_lo(m)}, got {value!r}")
-        if m["lo"] is not None and value < m["lo"]:
+        if (m["lo"] is not None and value < m["lo"]) or (m["hi"] is not None and value > m["hi"]):
             raise CaseError(f"{key} must be an integer{_lo(m)}, got {value!r}")
     else:
         if not isinstance(value, str):
@@ -164,41 +223,63 @@ def _check(section, f, value):
 
 
 def _lo(m):
-    return f" >= {m['lo']}" if m["lo"] is not None else ""
+    lo = f" >= {m['lo']}" if m["lo"] is not None else ""
+    return lo + (f" and <= {m['hi']}" if m["hi"] is not None else "")
+
+
+def _table(section, cls, table):
+    if not isinstance(table, dict):
+        raise CaseError(f"{section} must be a section ([{section}]), got {table!r}")
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    values = {}
+    for key, value in table.items():
+        if key not in fields:
+            moved = MOVED.get(f"{section}.{key}")
+            raise CaseError(f"unknown key {section}.{key}" + (f" (now {moved})" if moved else
+                            f" (known: {', '.join(fields)})"))
+        values[key] = _check(section, fields[key], value)
+    return cls(**values)
 
 
 def from_dict(data):
     """Nested dict (as from tomllib) -> Case; raises CaseError naming the offending key."""
     if not isinstance(data, dict):
         raise CaseError("a case must be a table of sections")
+    for key in REQUIRED:
+        section, name = key.split(".")
+        if not isinstance(data.get(section), dict) or name not in data[section]:
+            raise CaseError(f"{key} is required (a case names at least its problem and its material: "
+                            f"[problem] type = {' or '.join(map(repr, PROBLEMS))}, "
+                            f"[material] type = {' or '.join(map(repr, Material.__dataclass_fields__['type'].metadata['choices']))})")
     sections = {}
     for name, table in data.items():
         if name not in SECTIONS:
-            raise CaseError(f"unknown section [{name}] (known: {', '.join(SECTIONS)})")
-        if not isinstance(table, dict):
-            raise CaseError(f"{name} must be a section ([{name}]), got {table!r}")
-        fields = {f.name: f for f in dataclasses.fields(SECTIONS[name])}
-        values = {}
-        for key, value in table.items():
-            if key not in fields:
-                raise CaseError(f"unknown key {name}.{key} (known: {', '.join(fields)})")
-            values[key] = _check(name, fields[key], value)
-        sections[name] = SECTIONS[name](**values)
+            moved = MOVED.get(name)
+            raise CaseError(f"unknown section [{name}]" + (f": its keys are now in {moved}" if moved else
+                            f" (known: {', '.join(SECTIONS)})"))
+        cls = SECTIONS[name]
+        if name == "problem":
+            kind = table.get("type")
+            if kind not in PROBLEMS:
+                raise CaseError(f"problem.type must be one of {', '.join(map(repr, PROBLEMS))}, got {kind!r}")
+            cls = PROBLEMS[kind]
+        sections[name] = _table(name, cls, table)
     case = Case(**sections)
     _cross_check(case)
     return case
 
 
 def _cross_check(case):
-    if case.geometry.mesh_file == "" and case.boundary.platens == "smooth" and case.geometry.nx % 2:
-        raise CaseError(f"geometry.nx must be even with smooth platens (the bottom-centre node "
-                        f"is fixed in x), got {case.geometry.nx}")
+    pr = case.problem
+    if pr.type == "biaxial" and pr.mesh_file == "" and pr.platens == "smooth" and pr.nx % 2:
+        raise CaseError(f"problem.nx must be even with smooth platens (the bottom-centre node "
+                        f"is fixed in x), got {pr.nx}")
     if case.material.skip_strain_change > 0 and case.material.trial_mode != "continue":
         raise CaseError("material.skip_strain_change must be 0 unless material.trial_mode is 'continue' "
                         f"(a rollback trial has no previous answer to keep), got {case.material.skip_strain_change:g}")
-    if case.loading.axial_strain_increment > case.loading.target_axial_strain:
-        raise CaseError("loading.axial_strain_increment must be <= loading.target_axial_strain, got "
-                        f"{case.loading.axial_strain_increment:g} > {case.loading.target_axial_strain:g}")
+    if case.loading.increment > case.loading.target:
+        raise CaseError("loading.increment must be <= loading.target, got "
+                        f"{case.loading.increment:g} > {case.loading.target:g}")
 
 
 def parse_override(text):
@@ -242,7 +323,7 @@ def resolve_paths(case):
         return os.path.abspath(p) if p else p
     return dataclasses.replace(
         case,
-        geometry=dataclasses.replace(case.geometry, mesh_file=absolute(case.geometry.mesh_file)),
+        problem=dataclasses.replace(case.problem, mesh_file=absolute(case.problem.mesh_file)),
         material=dataclasses.replace(case.material, packing=absolute(case.material.packing)))
 
 
@@ -275,4 +356,4 @@ def to_toml(case):
 def differences(a, b):
     """Keys ('section.key') whose values differ between two cases."""
     da, db = to_dict(a), to_dict(b)
-    return [f"{s}.{k}" for s in da for k in da[s] if da[s][k] != db[s][k]]
+    return [f"{s}.{k}" for s in da for k in sorted(set(da[s]) | set(db[s])) if da[s].get(k) != db[s].get(k)]

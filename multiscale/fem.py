@@ -1,21 +1,26 @@
-"""The dolfinx side of the FEM: mesh, spaces, forms, boundary conditions and Gauss-point data.
+"""The dolfinx side of the FEM: meshes with named boundaries, spaces, forms, boundary
+conditions and Gauss-point data. It knows no platen and no footing: problems
+(multiscale/problems/) say which named boundary does what.
 
-This is the only module that imports dolfinx, basix, ufl or petsc4py; every call
+This is the only module that imports dolfinx, basix, ufl, petsc4py or gmsh; every call
 whose spelling depends on the dolfinx version sits in a small function below
 (tested on dolfinx 0.5.2 here and on 0.9.0 by make test-debian13).
 
 Formulation (plane strain, updated Lagrangian, small strain within a step):
-  displacement  vector serendipity degree 2 (8-node quadrilateral)
-  quadrature    2x2 Gauss (``quadrature_degree`` 2); stress (3 Mandel comps) and
+  displacement  quadrilaterals: vector serendipity degree 2 (8 nodes), 2x2 Gauss points;
+                triangles: vector Lagrange degree 2 (6 nodes), 3 Gauss points
+                (``quadrature_degree`` 2 either way); stress (3 Mandel components) and
                 tangent (3x3) live in quadrature spaces, filled from numpy arrays
-  residual      R(v) = int sigma . eps(v) dx + int p n . v ds_lateral
-                (traction -p n on the current lateral boundary, p > 0 compression)
+  residual      R(v) = int sigma . eps(v) dx + sum_b int p_b n . v ds_b
+                (traction -p_b n on the current boundary b, p_b > 0 compression)
   Jacobian      J(du, v) = int eps(v) . D eps(du) dx
+  Dirichlet     u_c = h * rate on a boundary or at a vertex, h the load step's increment
 with eps(v) = [vx,x, vy,y, sqrt2 * (vx,y + vy,x)/2] the Mandel strain vector.
 The mesh geometry is moved by each converged increment, so forms, normals and
 Gauss points always refer to the current configuration.
 """
-import math
+import dataclasses
+import os
 
 import numpy as np
 import petsc4py
@@ -33,9 +38,9 @@ from dolfinx import mesh as dmesh  # noqa: E402
 from mpi4py import MPI  # noqa: E402
 from petsc4py import PETSc  # noqa: E402
 
-SQRT2 = math.sqrt(2.0)
+from multiscale.tensors import SQRT2  # noqa: E402
+
 QUADRATURE_DEGREE = 2  # 2x2 Gauss on quadrilaterals
-BOTTOM, TOP, LATERAL = 1, 2, 3  # facet tags
 
 DOLFINX_VERSION = tuple(int(p) for p in dolfinx.__version__.split(".")[:2])
 # 0.5 (Debian 12) spells spaces, elements and Expression.eval the old way; from
@@ -106,18 +111,32 @@ def _petsc_vec(f):
     return f.vector if LEGACY else f.x.petsc_vec
 
 
-def _read_gmsh(path):
-    try:
-        from dolfinx.io import gmshio
-        import gmsh  # noqa: F401  (gmshio needs the gmsh python module)
-    except ImportError as exc:
-        raise RuntimeError(f"reading {path} needs the gmsh python module (pip/apt 'gmsh'), "
-                           f"which is not importable: {exc}") from exc
-    out = gmshio.read_from_msh(str(path), MPI.COMM_WORLD, 0, gdim=2)
-    return out[0] if isinstance(out, tuple) else out.mesh
+def _gmsh_to_mesh(model):
+    """dolfinx mesh and facet tags of the gmsh model in memory (gmshio's spelling varies)."""
+    from dolfinx.io import gmshio
+    out = gmshio.model_to_mesh(model, MPI.COMM_WORLD, 0, gdim=2)
+    if isinstance(out, tuple):
+        return out[0], out[2]
+    return out.mesh, out.facet_tags
 
 
 # ---------------------------------------------------------------- meshes
+
+CELL_TYPES = {"quadrilateral": "8-node serendipity, 2x2 Gauss points",
+              "triangle": "6-node quadratic triangles, 3 Gauss points"}
+
+
+@dataclasses.dataclass
+class Mesh:
+    """A dolfinx mesh with named boundaries: ``names`` maps a boundary's name to its facet tag."""
+    mesh: object
+    facet_tags: object
+    names: dict
+    source: str = "generated"
+
+    def facets(self, name):
+        return self.facet_tags.find(self.names[name])
+
 
 def create_rectangle(width, height, nx, ny):
     """width x height rectangle, nx x ny quadrilaterals, origin at the bottom-left corner."""
@@ -125,12 +144,89 @@ def create_rectangle(width, height, nx, ny):
                                   [int(nx), int(ny)], cell_type=dmesh.CellType.quadrilateral)
 
 
+def tag_boundary(msh, markers, rest=None):
+    """Name the exterior facets: markers is name -> f(midpoints (m, 3)) -> bool mask, in the
+    order of their tags 1, 2, ...; facets that no marker takes get the name ``rest`` (the next
+    tag), or are refused when rest is None."""
+    fdim = msh.topology.dim - 1
+    msh.topology.create_connectivity(fdim, msh.topology.dim)
+    facets = dmesh.exterior_facet_indices(msh.topology)
+    mid = dmesh.compute_midpoints(msh, fdim, facets)
+    names = {name: k + 1 for k, name in enumerate(markers)}
+    tags = np.zeros(len(facets), dtype=np.int32)
+    if rest is not None:
+        names[rest] = len(names) + 1
+        tags[:] = names[rest]
+    for name, mark in markers.items():
+        tags[np.asarray(mark(mid), dtype=bool)] = names[name]
+    if np.any(tags == 0):
+        raise ValueError(f"{np.count_nonzero(tags == 0)} boundary facets belong to no named boundary")
+    order = np.argsort(facets)
+    return Mesh(msh, dmesh.meshtags(msh, fdim, facets[order].astype(np.int32), tags[order]), names)
+
+
+def boundary_points(mesh, name):
+    """Coordinates (m, 2) of the mesh vertices on a named boundary."""
+    msh = mesh.mesh
+    fdim = msh.topology.dim - 1
+    msh.topology.create_connectivity(fdim, 0)
+    conn = msh.topology.connectivity(fdim, 0)
+    facets = mesh.facets(name)
+    verts = np.unique(np.concatenate([conn.links(f) for f in facets])) if len(facets) else np.zeros(0, np.int32)
+    return dmesh.compute_midpoints(msh, 0, verts.astype(np.int32))[:, :2]
+
+
+def make_msh(geo, out):
+    """Mesh a gmsh .geo source (2D) and write the .msh file (format 4.1)."""
+    import gmsh
+    gmsh.initialize(["", "-v", "2"])
+    try:
+        gmsh.open(str(geo))
+        gmsh.model.mesh.generate(2)
+        gmsh.option.setNumber("Mesh.MshFileVersion", 4.1)
+        tmp = str(out) + ".part.msh"
+        gmsh.write(tmp)
+        os.replace(tmp, str(out))
+    finally:
+        gmsh.finalize()
+    return out
+
+
 def read_mesh(path):
-    """A quadrilateral mesh from a gmsh .msh file; bottom/top platens are the facets at min/max y."""
-    msh = _read_gmsh(path)
-    if msh.topology.cell_type != dmesh.CellType.quadrilateral:
-        raise ValueError(f"{path}: the FEM needs quadrilateral cells, got {msh.topology.cell_type.name}")
-    return msh
+    """A gmsh .msh file -> Mesh; its physical curve groups name the boundaries. Quadrilateral or
+    triangular cells of degree 1; ValueError says what is wrong with the file."""
+    try:
+        import gmsh
+    except ImportError as exc:
+        raise ValueError(f"reading {path} needs the gmsh python module (Debian's python3-gmsh, "
+                         f"installed by make setup), which is not importable: {exc}") from exc
+    gmsh.initialize(["", "-v", "0"])
+    try:
+        try:
+            gmsh.open(str(path))
+        except Exception as exc:  # gmsh raises a bare Exception with its own message
+            raise ValueError(f"{path}: gmsh cannot read it ({exc})") from None
+        names = {}
+        for dim, tag in gmsh.model.getPhysicalGroups():
+            if dim == 1:
+                names[gmsh.model.getPhysicalName(dim, tag) or str(tag)] = tag
+        if not any(dim == 2 for dim, _ in gmsh.model.getPhysicalGroups()):
+            raise ValueError(f"{path}: no physical surface (a 2D physical group holding the cells)")
+        types = {gmsh.model.mesh.getElementProperties(t)[0].split()[0].lower()
+                 for t in gmsh.model.mesh.getElementTypes(2)}
+        props = [gmsh.model.mesh.getElementProperties(t) for t in gmsh.model.mesh.getElementTypes(2)]
+        if len(types) != 1 or not types <= set(CELL_TYPES) or any(p[2] != 1 for p in props):
+            got = ", ".join(sorted(p[0] for p in props)) or "none"
+            raise ValueError(f"{path}: the cells must be all quadrilaterals or all triangles of order 1 "
+                             f"(got {got})")
+        msh, ft = _gmsh_to_mesh(gmsh.model)
+    finally:
+        gmsh.finalize()
+    return Mesh(msh, ft, names, source=str(path))
+
+
+def _cell_name(msh):
+    return msh.topology.cell_type.name
 
 
 def mandel_strain(v):
@@ -145,27 +241,59 @@ def lu_solver_type():
 
 # ---------------------------------------------------------------- the model
 
+@dataclasses.dataclass(frozen=True)
+class Dirichlet:
+    """u[component] prescribed on a named boundary, or at the mesh vertex at a point (x, y):
+    its increment in a load step is h * rate (h the step's load-parameter increment)."""
+    boundary: object  # a boundary name, or an (x, y) point
+    component: int
+    rate: float = 0.0
+
+
+@dataclasses.dataclass(frozen=True)
+class Traction:
+    """A normal pressure (compression positive) on a named boundary of the current configuration:
+    pressure + rate * load parameter."""
+    boundary: str
+    pressure: float
+    rate: float = 0.0
+
+
 class Model:
-    """Spaces, forms, boundary conditions and Gauss-point data of one biaxial specimen.
+    """Spaces, forms, boundary conditions and Gauss-point data of one plane-strain body.
 
-    ``du`` is the displacement increment of the current load step (the Newton
-    unknown); material data enter through ``set_gauss(stress, tangent)``."""
+    ``du`` is the displacement increment of the current load step (the Newton unknown);
+    material data enter through ``set_gauss(stress, tangent)``. Boundary conditions refer to
+    the mesh's named boundaries; every name must be used, and every name used must exist."""
 
-    def __init__(self, msh, platens="smooth", pressure=0.0):
+    def __init__(self, mesh, dirichlet, tractions=(), free=()):
+        msh = mesh.mesh
         if msh.comm.size != 1:
             raise RuntimeError("the FEM runs serially (parallelism is in the RVE pool); run without mpirun")
-        if platens not in ("smooth", "rough"):
-            raise ValueError(f"platens must be 'smooth' or 'rough', got {platens!r}")
+        used = {d.boundary for d in dirichlet if isinstance(d.boundary, str)} | {t.boundary for t in tractions}
+        missing = sorted(used - set(mesh.names))
+        if missing:
+            raise ValueError(f"{mesh.source}: no boundary named {', '.join(missing)} "
+                             f"(it has {', '.join(mesh.names) or 'none'})")
+        unused = sorted(set(mesh.names) - used - set(free))
+        if unused:
+            raise ValueError(f"{mesh.source}: boundary {', '.join(unused)} has no boundary condition "
+                             f"(this problem uses {', '.join(sorted(used | set(free)))})")
+        cell = _cell_name(msh)
+        if cell not in CELL_TYPES:
+            raise ValueError(f"{mesh.source}: unsupported cell type {cell} (supported: {', '.join(CELL_TYPES)})")
         self.mesh = msh
-        self.platens = platens
+        self.tagged = mesh
+        self.dirichlet, self.tractions = list(dirichlet), list(tractions)
         tdim = msh.topology.dim
         self.n_cells = msh.topology.index_map(tdim).size_local
         self.cells = np.arange(self.n_cells, dtype=np.int32)
-        self.qpoints, self.qweights = basix.make_quadrature(basix.CellType.quadrilateral, QUADRATURE_DEGREE)
+        basix_cell = getattr(basix.CellType, cell)
+        self.qpoints, self.qweights = basix.make_quadrature(basix_cell, QUADRATURE_DEGREE)
         self.n_qp = self.qpoints.shape[0]
         self.n_points = self.n_cells * self.n_qp
 
-        self.V = _vector_s2_space(msh)
+        self.V = _vector_s2_space(msh) if cell == "quadrilateral" else _lagrange_space(msh, 2, shape=(2,))
         self.Q3 = _quadrature_space(msh, (3,))
         self.Q9 = _quadrature_space(msh, (3, 3))
         # Quadrature dofs are (cell, point) blocks; keep the map rather than assume identity.
@@ -175,34 +303,30 @@ class Model:
         self.du = fem.Function(self.V, name="du")
         self.stress_q = fem.Function(self.Q3, name="stress")
         self.tangent_q = fem.Function(self.Q9, name="tangent")
-        self.pressure = fem.Constant(msh, PETSc.ScalarType(pressure))
-
-        x = msh.geometry.x
-        self.x0 = x[:, :2].copy()
-        self.ymin, self.ymax = float(x[:, 1].min()), float(x[:, 1].max())
-        self.xmin, self.xmax = float(x[:, 0].min()), float(x[:, 0].max())
-        self.H0 = self.ymax - self.ymin
-        self.facet_tags = self._tag_facets()
+        self.x0 = msh.geometry.x[:, :2].copy()
 
         dx = ufl.Measure("dx", domain=msh, metadata=_dx_metadata())
-        ds = ufl.Measure("ds", domain=msh, subdomain_data=self.facet_tags)
+        self._ds = ufl.Measure("ds", domain=msh, subdomain_data=mesh.facet_tags)
         v, w = ufl.TestFunction(self.V), ufl.TrialFunction(self.V)
         n = ufl.FacetNormal(msh)
         internal = ufl.inner(self.stress_q, mandel_strain(v)) * dx
         self.internal_form = fem.form(internal)
-        self.residual_form = fem.form(internal + self.pressure * ufl.inner(n, v) * ds(LATERAL))
+        self.pressures = [fem.Constant(msh, PETSc.ScalarType(t.pressure)) for t in self.tractions]
+        residual = internal
+        for t, p in zip(self.tractions, self.pressures):
+            residual = residual + p * ufl.inner(n, v) * self._ds(mesh.names[t.boundary])
+        self.residual_form = fem.form(residual)
         self.jacobian_form = fem.form(ufl.inner(ufl.dot(self.tangent_q, mandel_strain(w)), mandel_strain(v)) * dx)
-        one = fem.Constant(msh, PETSc.ScalarType(1.0))
-        self.top_length_form = fem.form(one * ds(TOP))
+        self._lengths = {}
 
         self._strain_expr = fem.Expression(mandel_strain(self.du), self.qpoints)
         self._coord_expr = fem.Expression(ufl.SpatialCoordinate(msh), self.qpoints)
         self._detj_expr = fem.Expression(abs(ufl.JacobianDeterminant(msh)), self.qpoints)
-        ref_vertices = basix.geometry(basix.CellType.quadrilateral)  # geometry dofmap order (degree-1 geometry)
+        ref_vertices = basix.geometry(basix_cell)  # geometry dofmap order (degree-1 geometry)
         self._vertex_expr = fem.Expression(self.du, ref_vertices)
         self._gdofs = _geometry_dofmap(msh)
         if self._gdofs.shape[1] != ref_vertices.shape[0]:
-            raise ValueError("the FEM needs a degree-1 (4-node) quadrilateral geometry")
+            raise ValueError(f"{mesh.source}: the FEM needs a degree-1 geometry (straight-sided cells)")
 
         self._make_bcs()
         self._A = dolfinx.fem.petsc.create_matrix(self.jacobian_form)
@@ -216,58 +340,56 @@ class Model:
 
     # ---- setup
 
-    def _tag_facets(self):
-        """Bottom/top platens: exterior facets at min/max y of the initial mesh; the rest is lateral."""
-        msh = self.mesh
-        fdim = msh.topology.dim - 1
-        msh.topology.create_connectivity(fdim, msh.topology.dim)
-        facets = dmesh.exterior_facet_indices(msh.topology)
-        mid = dmesh.compute_midpoints(msh, fdim, facets)
-        tol = 1e-8 * self.H0
-        tags = np.full(len(facets), LATERAL, dtype=np.int32)
-        tags[np.abs(mid[:, 1] - self.ymin) < tol] = BOTTOM
-        tags[np.abs(mid[:, 1] - self.ymax) < tol] = TOP
-        order = np.argsort(facets)
-        self.facets = {t: facets[tags == t] for t in (BOTTOM, TOP, LATERAL)}
-        return dmesh.meshtags(msh, fdim, facets[order].astype(np.int32), tags[order])
+    def _entities(self, where):
+        """(dim, entities) of a boundary name or of the vertex at a point."""
+        fdim = self.mesh.topology.dim - 1
+        if isinstance(where, str):
+            return fdim, self.tagged.facets(where)
+        x = self.mesh.geometry.x
+        tol = 1e-8 * float(np.ptp(x[:, :2], axis=0).max())
+        verts = dmesh.locate_entities_boundary(
+            self.mesh, 0, lambda p: (np.abs(p[0] - where[0]) < tol) & (np.abs(p[1] - where[1]) < tol))
+        if len(verts) != 1:
+            raise ValueError(f"{self.tagged.source}: no mesh vertex on the boundary at "
+                             f"({where[0]:g}, {where[1]:g}) for a point constraint")
+        return 0, verts
 
-    def _bc(self, component, dim, entities, value=None):
-        """u_component = value on the dofs of the given entities. Function-valued even for
-        zero: dolfinx refuses constants on S2, whose edge dofs are moments, not point values."""
+    def _dofs(self, where, component):
         Vc, _ = self.V.sub(component).collapse()
-        dofs = fem.locate_dofs_topological((self.V.sub(component), Vc), dim, entities)
-        g = fem.Function(Vc) if value is None else value
-        return fem.dirichletbc(g, dofs, self.V.sub(component)), np.asarray(dofs[0]), Vc
+        dim, entities = self._entities(where)
+        return fem.locate_dofs_topological((self.V.sub(component), Vc), dim, entities), Vc
 
     def _make_bcs(self):
-        fdim = self.mesh.topology.dim - 1
-        bc_bottom, bottom_y, V1 = self._bc(1, fdim, self.facets[BOTTOM])
-        self.platen_uy = fem.Function(V1)  # prescribed top u_y increment
-        bc_top, top_y, _ = self._bc(1, fdim, self.facets[TOP], self.platen_uy)
-        bcs, fixed = [bc_bottom, bc_top], [bottom_y, top_y]
-        if self.platens == "rough":
-            for f in (self.facets[BOTTOM], self.facets[TOP]):
-                bc, dofs, _ = self._bc(0, fdim, f)
-                bcs.append(bc)
-                fixed.append(dofs)
-        else:
-            xc = 0.5 * (self.xmin + self.xmax)
-            tol = 1e-8 * (self.xmax - self.xmin)
-            verts = dmesh.locate_entities_boundary(
-                self.mesh, 0, lambda x: (np.abs(x[0] - xc) < tol) & (np.abs(x[1] - self.ymin) < tol))
-            if len(verts) != 1:
-                raise ValueError("smooth platens need a mesh node at the bottom centre to fix u_x "
-                                 "(use an even nx); none found")
-            bc, dofs, _ = self._bc(0, 0, verts)
-            bcs.append(bc)
-            fixed.append(dofs)
-        self.bcs = bcs
-        self.fixed_dofs = np.unique(np.concatenate(fixed))
-        self.top_y_dofs = top_y
-        # Reaction weights: dof values of the constant field e_y (edge dofs are moments).
-        ey = fem.Function(self.V)
-        ey.interpolate(lambda x: np.vstack([np.zeros(x.shape[1]), np.ones(x.shape[1])]))
-        self.top_y_weights = ey.x.array[self.top_y_dofs].copy()
+        """Function-valued even for zero: dolfinx refuses constants on S2, whose edge dofs are
+        moments, not point values."""
+        self.bcs, fixed, self.prescribed = [], [], []
+        for d in self.dirichlet:
+            dofs, Vc = self._dofs(d.boundary, d.component)
+            g = fem.Function(Vc)
+            self.bcs.append(fem.dirichletbc(g, dofs, self.V.sub(d.component)))
+            fixed.append(np.asarray(dofs[0]))
+            if d.rate != 0.0:
+                self.prescribed.append((g, d.rate))
+        self.fixed_dofs = np.unique(np.concatenate(fixed)) if fixed else np.zeros(0, dtype=np.int32)
+        # Reaction weights: dof values of the constant unit fields e_x, e_y (edge dofs are moments).
+        self._unit = []
+        for c in range(2):
+            e = fem.Function(self.V)
+            e.interpolate(lambda x, c=c: np.vstack([np.full(x.shape[1], float(c == 0)),
+                                                    np.full(x.shape[1], float(c == 1))]))
+            self._unit.append(e.x.array.copy())
+        self._reaction_dofs = {}
+
+    # ---- the load
+
+    def set_load(self, increment, load):
+        """This step's load-parameter increment h and the value it reaches: prescribed
+        displacements get h * rate, pressures pressure + rate * load."""
+        for g, rate in self.prescribed:
+            g.interpolate(lambda x, v=float(increment * rate): np.full(x.shape[1], v))
+        for t, p in zip(self.tractions, self.pressures):
+            if t.rate != 0.0:
+                p.value = t.pressure + t.rate * load
 
     # ---- Gauss-point data
 
@@ -296,11 +418,11 @@ class Model:
         detj = _eval(self._detj_expr, self.mesh, self.cells).reshape(self.n_cells, self.n_qp)
         return (detj * self.qweights[None, :]).reshape(-1)
 
-    # ---- assembly and the Newton correction
+    def gauss_cells(self):
+        """The cell of each Gauss point, (n,)."""
+        return np.repeat(self.cells, self.n_qp)
 
-    def set_platen_displacement(self, uy):
-        """Prescribed top-platen y-displacement increment of this step."""
-        self.platen_uy.interpolate(lambda x: np.full(x.shape[1], float(uy)))
+    # ---- assembly and the Newton correction
 
     def assemble_residual(self, form=None):
         """R (or the given linear form) as a PETSc vector, no BCs applied."""
@@ -358,27 +480,32 @@ class Model:
     def set_coordinates(self, xy):
         self.mesh.geometry.x[:, :2] = xy
 
-    # ---- platen and lateral resultants
+    # ---- boundary resultants
 
-    def top_length(self):
-        return float(fem.assemble_scalar(self.top_length_form))
+    def boundary_length(self, name):
+        """Current length of a named boundary."""
+        if name not in self._lengths:
+            one = fem.Constant(self.mesh, PETSc.ScalarType(1.0))
+            self._lengths[name] = fem.form(one * self._ds(self.tagged.names[name]))
+        return float(fem.assemble_scalar(self._lengths[name]))
 
-    def platen_force(self):
-        """Vertical force (per unit thickness) of the body on the top platen at the current
-        Gauss stresses: the residual R = F_int - F_ext at the top y-dofs, weighted by the dof
-        values of a unit vertical translation (virtual work of the platen)."""
+    def reaction(self, name, component):
+        """Force (per unit thickness) of the body on the boundary ``name`` in direction
+        ``component`` at the current Gauss stresses: the residual R = F_int - F_ext at that
+        boundary's dofs, weighted by the dof values of a unit translation (virtual work).
+        Meaningful where the displacement is prescribed."""
+        key = (name, component)
+        if key not in self._reaction_dofs:
+            dofs = np.asarray(self._dofs(name, component)[0][0])
+            self._reaction_dofs[key] = (dofs, self._unit[component][dofs].copy())
+        dofs, weights = self._reaction_dofs[key]
         b = self.assemble_residual()
-        return float(np.dot(b.array[self.top_y_dofs], self.top_y_weights))
+        return float(np.dot(b.array[dofs], weights))
 
-    def platen_stress(self):
-        """Platen force / current platen length (Pa, compression negative)."""
-        return self.platen_force() / self.top_length()
-
-    def lateral_stress(self, stress):
-        """Volume average of sigma_xx over the Gauss points (current configuration).
-        By equilibrium it equals the mean lateral boundary traction; a check on the load."""
-        w = self.gauss_weights()
-        return float(np.dot(w, np.asarray(stress)[:, 0]) / w.sum())
+    def mean_stress(self, stress):
+        """Volume average of the Gauss-point stresses (current configuration), (3,)."""
+        w, s = self.gauss_weights(), np.asarray(stress)
+        return np.array([np.dot(w, s[:, i]) for i in range(s.shape[1])]) / w.sum()
 
 
 # ---------------------------------------------------------------- ParaView output

@@ -1,29 +1,15 @@
-"""The material-point interface the FEM talks to, and a linear-elastic point.
+"""The material-point interface the FEM talks to (``Material``), and a linear-elastic point.
 
-Notation (one convention across the wire and the FEM): 2D Mandel vectors
-    strain  e = [exx, eyy, sqrt(2)*exy]      (exy is the tensor component)
-    stress  s = [sxx, syy, sqrt(2)*sxy]
-so that s . e is the work product and a tangent D (3x3) with s = D e is a
-symmetric matrix when the fourth-order tensor has major symmetry.
-Compression is negative.
-
-A material holds ``n_points`` Gauss points, in the FEM's quadrature order.
-  evaluate(dstrain)  trial from the last committed state: strain increment
-                     (n, 3) -> total stress (n, 3), tangent (n, 3, 3)
-  commit()           the last trial becomes the committed state
-  rollback()         drop any trial state (called at the start of every load-step attempt)
-  stress, tangent    committed stress (n, 3) and tangent (n, 3, 3)
-  micro_state()      dict of per-point arrays (void_ratio, coordination, ...)
-  diagnostics        dict of per-point arrays from the last trial (may be empty)
-  save_state(dir) / load_state(dir)   checkpoint and restore the committed state
-  close()
+Strains and stresses are Mandel vectors (multiscale.tensors), compression negative. A
+material holds ``n_points`` Gauss points in the FEM's quadrature order and knows nothing
+of meshes or boundaries; the solver calls rollback() at the start of every load-step
+attempt, evaluate() per Newton iteration and commit() on acceptance. Implemented by
+LinearElastic (here), the RVE pool (multiscale.pool) and the tests' doubles.
 """
-import math
+import abc
 import os
 
 import numpy as np
-
-SQRT2 = math.sqrt(2.0)
 
 
 class MaterialError(RuntimeError):
@@ -36,36 +22,42 @@ class TrialError(MaterialError):
     Newton iterate's strain tore apart): the step is cut back, not the run stopped."""
 
 
-def tensor_to_mandel(t):
-    """(..., 2, 2) symmetric tensors -> (..., 3) Mandel vectors."""
-    t = np.asarray(t, dtype=float)
-    return np.stack([t[..., 0, 0], t[..., 1, 1], SQRT2 * 0.5 * (t[..., 0, 1] + t[..., 1, 0])], axis=-1)
+class Material(abc.ABC):
+    """What the solver needs of a material: n_points Gauss points in the FEM's order, a
+    committed state, and trials from it. ``stress`` (n, m) and ``tangent`` (n, m, m) are the
+    committed values (m = 3 Mandel components in 2D); ``diagnostics`` holds per-point arrays
+    of the last trial (``dem_steps``, ``unbalanced``, ... or nothing)."""
+    n_points: int
+    stress: np.ndarray
+    tangent: np.ndarray
+    diagnostics: dict = {}
 
+    @abc.abstractmethod
+    def evaluate(self, dstrain):
+        """Trial from the committed state: strain increments (n, m) -> (stress (n, m), tangent (n, m, m))."""
 
-def mandel_to_tensor(v):
-    """(..., 3) Mandel vectors -> (..., 2, 2) symmetric tensors."""
-    v = np.asarray(v, dtype=float)
-    out = np.empty(v.shape[:-1] + (2, 2))
-    out[..., 0, 0] = v[..., 0]
-    out[..., 1, 1] = v[..., 1]
-    out[..., 0, 1] = out[..., 1, 0] = v[..., 2] / SQRT2
-    return out
+    @abc.abstractmethod
+    def commit(self):
+        """The last trial becomes the committed state."""
 
+    @abc.abstractmethod
+    def rollback(self):
+        """Drop any trial: the next evaluate starts from the committed state."""
 
-def mean_and_deviatoric(stress):
-    """2D mean stress p = tr(sigma)/2 and deviatoric stress q = sqrt(s:s/2) = (s1 - s2)/2,
-    the radius of Mohr's circle (the paper's "sqrt(s:s)/2" read as sqrt(s:s/2))."""
-    t = mandel_to_tensor(stress)
-    p = 0.5 * (t[..., 0, 0] + t[..., 1, 1])
-    dev = t - p[..., None, None] * np.eye(2)
-    q = np.sqrt(0.5 * np.einsum("...ij,...ij->...", dev, dev))
-    return p, q
+    @abc.abstractmethod
+    def save_state(self, directory):
+        """Write the committed state into a checkpoint folder."""
 
+    @abc.abstractmethod
+    def load_state(self, directory):
+        """Restore the committed state that save_state wrote."""
 
-def fabric_anisotropy(fabric):
-    """(F1 - F2) / (F1 + F2) of 2D Mandel fabric tensors (= q/p of the fabric): 0 isotropic."""
-    p, q = mean_and_deviatoric(fabric)
-    return np.divide(q, p, out=np.zeros_like(q), where=p != 0)
+    def micro_state(self):
+        """Per-point arrays of the committed state for output (void_ratio, coordination, ...)."""
+        return {}
+
+    def close(self):
+        """Release processes and files."""
 
 
 def check_strain_increment(dstrain, n_points):
@@ -86,7 +78,7 @@ def isotropic_tangent(young, poisson):
     return np.array([[lam + 2 * mu, lam, 0.0], [lam, lam + 2 * mu, 0.0], [0.0, 0.0, 2 * mu]])
 
 
-class LinearElastic:
+class LinearElastic(Material):
     """Isotropic plane-strain linear elasticity with an initial stress.
 
     For verifying the FEM algebra against analytic solutions; never a stand-in
@@ -118,15 +110,9 @@ class LinearElastic:
     def rollback(self):
         self._trial = None
 
-    def micro_state(self):
-        return {}
-
     def save_state(self, directory):
         np.save(os.path.join(directory, "linear_elastic_stress.npy"), self.stress)
 
     def load_state(self, directory):
         self.stress = np.load(os.path.join(directory, "linear_elastic_stress.npy"))
         self._trial = None
-
-    def close(self):
-        pass

@@ -2,12 +2,13 @@
 
   run.log        the "multiscale" logger (DEBUG: Newton iterations; the console gets INFO)
   case.toml      the resolved case
-  platen.csv     one row per converged step, flushed at once
+  <record file>  one row per converged step, flushed at once (the problem names it:
+                 biaxial platen.csv, footing footing.csv; columns: solver.record_fields)
   residuals.csv  one row per Newton iteration (step, attempt, iteration, residual, du)
   gauss.h5       raw Gauss-point data, group step_NNNNNN per saved step (file opened per write)
   fields*.xdmf   ParaView: displacement (CG1) and DG0 cell means of Gauss-point fields
   checkpoint/    see solver.save_checkpoint
-A resumed run first cuts platen.csv, residuals.csv and gauss.h5 back to the checkpoint
+A resumed run first cuts the record file, residuals.csv and gauss.h5 back to the checkpoint
 step (rewritten via a temporary file and an atomic rename) and writes its fields to a new
 fields_from_NNNNNN.xdmf, so each file describes one consistent history.
 """
@@ -18,8 +19,8 @@ import os
 import h5py
 import numpy as np
 
-from multiscale.material import fabric_anisotropy, mean_and_deviatoric
-from multiscale.solver import RECORD_FIELDS, shear_strain
+from multiscale.solver import record_fields
+from multiscale.tensors import fabric_anisotropy, mean_and_deviatoric, shear_strain
 
 RESIDUAL_FIELDS = ("step", "attempt", "iteration", "residual", "du")
 LOG_FORMAT = "%(asctime)s %(levelname)s %(message)s"
@@ -85,12 +86,14 @@ def _truncate_csv(path, fields, last_step):
 class RunOutput:
     """Per-step writers for one run folder (see the module docstring)."""
 
-    def __init__(self, directory, case, case_toml, model, resume_step=None, write_fields=True):
+    def __init__(self, directory, case, case_toml, problem, model, resume_step=None, write_fields=True):
         self.dir = directory
         self.case = case
         self.model = model
+        self.problem = problem
+        self.fields_order = record_fields(problem)
         os.makedirs(directory, exist_ok=True)
-        self.platen_path = os.path.join(directory, "platen.csv")
+        self.record_path = os.path.join(directory, problem.record_file)
         self.residual_path = os.path.join(directory, "residuals.csv")
         self.gauss_path = os.path.join(directory, "gauss.h5")
         tmp = os.path.join(directory, "case.toml.tmp")
@@ -98,12 +101,12 @@ class RunOutput:
             fh.write(case_toml)
         os.replace(tmp, os.path.join(directory, "case.toml"))
         if resume_step is None:
-            for path, fields in ((self.platen_path, RECORD_FIELDS), (self.residual_path, RESIDUAL_FIELDS)):
+            for path, fields in ((self.record_path, self.fields_order), (self.residual_path, RESIDUAL_FIELDS)):
                 with open(path, "w", newline="") as fh:
                     csv.writer(fh).writerow(fields)
             xdmf = "fields.xdmf"
         else:
-            _truncate_csv(self.platen_path, RECORD_FIELDS, resume_step)
+            _truncate_csv(self.record_path, self.fields_order, resume_step)
             _truncate_csv(self.residual_path, RESIDUAL_FIELDS, resume_step)
             if os.path.exists(self.gauss_path):
                 with h5py.File(self.gauss_path, "a") as h5:
@@ -125,7 +128,7 @@ class RunOutput:
         self._append(self.residual_path, [step, attempt, iteration, repr(float(residual)), repr(float(du))])
 
     def write_step(self, model, material, state, record, stress):
-        self._append(self.platen_path, [record[k] for k in RECORD_FIELDS])
+        self._append(self.record_path, [record[k] for k in self.fields_order])
         out = self.case.output
         step = state.step
         want_gauss = out.gauss_every and step % out.gauss_every == 0
@@ -136,7 +139,7 @@ class RunOutput:
         if want_gauss:
             self._write_gauss(model, state, stress, micro)
         if want_fields:
-            self.fields.write(state.axial_strain, gauss_fields(stress, state.strain, micro))
+            self.fields.write(state.load, gauss_fields(stress, state.strain, micro))
 
     def _write_gauss(self, model, state, stress, micro):
         name = f"step_{state.step:06d}"
@@ -145,7 +148,9 @@ class RunOutput:
                 del h5[name]
             g = h5.create_group(name)
             g.attrs["step"] = state.step
-            g.attrs["axial_strain"] = state.axial_strain
+            g.attrs["load"] = state.load  # the problem's load parameter, named in load_name
+            g.attrs["load_name"] = self.problem.load_name
+            g.attrs[self.problem.load_name] = state.load
             g["coordinates"] = model.gauss_coordinates()
             g["stress"] = stress
             g["strain"] = state.strain

@@ -16,14 +16,10 @@ import time
 
 import numpy as np
 
-from multiscale import protocol
-from multiscale.material import MaterialError, TrialError, check_strain_increment
+from multiscale import cases, protocol
+from multiscale.material import Material, MaterialError, TrialError, check_strain_increment
 
 log = logging.getLogger("multiscale")
-
-
-TRIAL_MODES = ("rollback", "continue")
-TANGENTS = ("kr", "initial", "perturbation")
 
 
 class WorkerError(RuntimeError):
@@ -59,7 +55,7 @@ def _project_root():
     return os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
-class RvePool:
+class RvePool(Material):
     def __init__(self, packing, n_points, workers=None, dem_steps_per_strain=1e5, min_dem_steps=2,
                  trial_mode="rollback", max_unbalanced=0.02, max_relax_steps=1000, tangent="kr", probe_strain=1e-4, skip_below=0.0,
                  host="127.0.0.1",
@@ -79,23 +75,18 @@ class RvePool:
         a forked copy).
         skip_below: continue trials only; an RVE whose strain increment changed by at most this
         (largest Mandel component) since it last ran is not stepped and keeps its answer."""
-        if not skip_below >= 0 or (skip_below > 0 and trial_mode != "continue"):
-            raise ValueError(f"skip_below must be >= 0, and 0 unless trial_mode is 'continue', got {skip_below}")
+        # the one validator of these values (a ValueError naming material.<key>)
+        cases.check_section("material", dict(
+            dem_steps_per_strain=dem_steps_per_strain, min_dem_steps=min_dem_steps, trial_mode=trial_mode,
+            max_unbalanced=max_unbalanced, max_relax_steps=max_relax_steps, tangent=tangent,
+            probe_strain=probe_strain, skip_strain_change=skip_below))
+        if skip_below > 0 and trial_mode != "continue":
+            raise cases.CaseError("material.skip_strain_change must be 0 unless material.trial_mode is 'continue'")
         self.skip_below = float(skip_below)
-        if tangent not in TANGENTS:
-            raise ValueError(f"tangent must be one of {TANGENTS}, got {tangent!r}")
         self.tangent_kind = tangent
-        if not 0 < probe_strain < 0.1:
-            raise ValueError(f"probe_strain must be in (0, 0.1), got {probe_strain}")
         self.probe_strain = float(probe_strain)
-        if not (isinstance(max_relax_steps, int) and max_relax_steps >= 0):
-            raise ValueError(f"max_relax_steps must be an integer >= 0, got {max_relax_steps!r}")
         self.max_relax_steps = max_relax_steps
-        if not max_unbalanced > 0:
-            raise ValueError(f"max_unbalanced must be > 0, got {max_unbalanced}")
         self.max_unbalanced = float(max_unbalanced)
-        if trial_mode not in TRIAL_MODES:
-            raise ValueError(f"trial_mode must be one of {TRIAL_MODES}, got {trial_mode!r}")
         self.trial_mode = trial_mode
         if int(n_points) < 1:
             raise ValueError(f"n_points must be >= 1, got {n_points}")
@@ -112,10 +103,6 @@ class RvePool:
             raise ValueError(f"workers must be >= 1, got {workers}")
         self.n_workers = min(int(workers), self.n_points)
         self.k, self.min_steps = float(dem_steps_per_strain), int(min_dem_steps)
-        if not self.k > 0:
-            raise ValueError(f"dem_steps_per_strain must be > 0, got {dem_steps_per_strain}")
-        if self.min_steps < 1:
-            raise ValueError(f"min_dem_steps must be >= 1, got {min_dem_steps}")
         self.blocks = split_evenly(self.n_points, self.n_workers)
         self.secret = protocol.new_secret()
         self.procs, self.chans, self.pids = [], [], []

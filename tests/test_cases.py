@@ -28,24 +28,24 @@ def test_shipped_cases_load(name):
 def test_paper_cases():
     smooth = cases.load(os.path.join(CASES, "biaxial_smooth.toml"))
     rough = cases.load(os.path.join(CASES, "biaxial_rough.toml"))
-    assert (smooth.geometry.nx, smooth.geometry.ny) == (8, 16)
-    assert smooth.loading.target_axial_strain / smooth.loading.axial_strain_increment == pytest.approx(100)
+    assert (smooth.problem.nx, smooth.problem.ny) == (8, 16)
+    assert smooth.loading.target / smooth.loading.increment == pytest.approx(100)
     assert smooth.material.packing.endswith(os.path.join("rve", "rve_400.yade.bin"))
-    assert (smooth.boundary.platens, rough.boundary.platens) == ("smooth", "rough")
-    assert cases.differences(smooth, rough) == ["boundary.platens"]
+    assert (smooth.problem.platens, rough.problem.platens) == ("smooth", "rough")
+    assert cases.differences(smooth, rough) == ["problem.platens"]
 
 
 @pytest.mark.parametrize("text, message", [
     ("[newton]\nmax_iterations = 0\n", "newton.max_iterations must be an integer >= 1, got 0"),
     ("[newton]\nmax_iteration = 3\n", "unknown key newton.max_iteration"),
     ("[solver]\nx = 1\n", "unknown section [solver]"),
-    ("[geometry]\nnx = 4.0\n", "geometry.nx must be an integer"),
-    ("[geometry]\nwidth = \"wide\"\n", "geometry.width must be a number"),
-    ("[geometry]\nwidth = -1.0\n", "geometry.width must be > 0"),
-    ("[boundary]\nplatens = \"sticky\"\n", "boundary.platens must be one of"),
+    ("[geometry]\nnx = 4.0\n", "problem.nx must be an integer"),
+    ("[geometry]\nwidth = \"wide\"\n", "problem.width must be a number"),
+    ("[geometry]\nwidth = -1.0\n", "problem.width must be > 0"),
+    ("[boundary]\nplatens = \"sticky\"\n", "problem.platens must be one of"),
     ("[material]\nworkers = true\n", "material.workers must be an integer"),
     ("[material]\npoisson = 0.5\n", "material.poisson must be <= 0.4999"),
-    ("[geometry]\nnx = 3\n", "geometry.nx must be even with smooth platens"),
+    ("[geometry]\nnx = 3\n", "problem.nx must be even with smooth platens"),
     ("newton = 3\n", "newton must be a section"),
 ])
 def test_errors_name_the_key(tmp_path, text, message):
@@ -56,17 +56,17 @@ def test_errors_name_the_key(tmp_path, text, message):
 
 def test_defaults_and_int_to_float():
     case = cases.from_dict({"boundary": {"confining_pressure": 200000}})
-    assert case.boundary.confining_pressure == 200000.0
-    assert isinstance(case.boundary.confining_pressure, float)
+    assert case.problem.confining_pressure == 200000.0
+    assert isinstance(case.problem.confining_pressure, float)
     assert case.geometry == cases.Geometry()
 
 
 def test_overrides_are_toml_values(tmp_path):
     path = write(tmp_path, "[geometry]\nnx = 4\n")
-    case = cases.load(path, ["geometry.nx=6", "boundary.platens=rough", "newton.residual_rtol=1e-6",
+    case = cases.load(path, ["problem.nx=6", "problem.platens=rough", "newton.residual_rtol=1e-6",
                              'material.packing="a b.bin"'])
-    assert case.geometry.nx == 6
-    assert case.boundary.platens == "rough"
+    assert case.problem.nx == 6
+    assert case.problem.platens == "rough"
     assert case.newton.residual_rtol == 1e-6
     assert case.material.packing.endswith("a b.bin")
     with pytest.raises(CaseError, match="newton.max_cutbacks must be an integer"):

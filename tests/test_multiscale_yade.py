@@ -80,7 +80,7 @@ def test_resume_equals_uninterrupted(tiny_case, tmp_path):
     case, full = tiny_case
     part = tmp_path / "part"
     # the same case stopped after 2 steps (its last checkpoint), then resumed to the target
-    r = run_cli(str(case), "--out", str(part), "--set", "loading.target_axial_strain=0.002")
+    r = run_cli(str(case), "--out", str(part), "--set", "loading.target=0.002")
     assert r.returncode == 0, r.stderr
     r = run_cli(str(case), "--resume", str(part))
     assert r.returncode == 0, r.stderr

@@ -46,11 +46,11 @@ class NanFirst:
 
 
 def test_resume_equals_an_uninterrupted_run(tmp_path):
-    case = tiny("loading.target_axial_strain=0.005", "output.checkpoint_every=2")
+    case = tiny("loading.target=0.005", "output.checkpoint_every=2")
     full, part = str(tmp_path / "full"), str(tmp_path / "part")
     run_case(case, full, console=False)
     # Interrupted after step 3: its last complete checkpoint is step 2, rows 1-3 are on disk.
-    run_case(tiny("loading.target_axial_strain=0.005", "output.checkpoint_every=2", "loading.steps=3"),
+    run_case(tiny("loading.target=0.005", "output.checkpoint_every=2", "loading.steps=3"),
              part, console=False)
     shutil.rmtree(os.path.join(part, "checkpoint", "step_000003"))
     os.makedirs(os.path.join(part, "checkpoint", ".tmp_step_000004"))  # a half-written checkpoint
@@ -72,9 +72,9 @@ def test_resume_equals_an_uninterrupted_run(tmp_path):
 
 
 def test_nan_triggers_cutbacks_shown_in_log_and_csv_then_regrowth(tmp_path):
-    case = tiny("loading.target_axial_strain=0.004")
+    case = tiny("loading.target=0.004")
     model = build_model(case)
-    mat = NanFirst(model.n_points, case.boundary.confining_pressure, bad=2)
+    mat = NanFirst(model.n_points, case.problem.confining_pressure, bad=2)
     out = str(tmp_path / "run")
     run_case(case, out, material=mat, console=False)
     rows = platen_rows(out)
@@ -97,7 +97,7 @@ def test_nan_triggers_cutbacks_shown_in_log_and_csv_then_regrowth(tmp_path):
 def test_convergence_error_when_cutbacks_run_out_leaves_files_intact(tmp_path):
     case = tiny("newton.max_cutbacks=2", "output.checkpoint_every=10")
     model = build_model(case)
-    mat = NanFirst(model.n_points, case.boundary.confining_pressure, after=4)  # steps 1, 2 take 2 each
+    mat = NanFirst(model.n_points, case.problem.confining_pressure, after=4)  # steps 1, 2 take 2 each
     out = str(tmp_path / "run")
     with pytest.raises(solver.ConvergenceError, match=r"step 3 .* failed after 2 cut-backs: material returned"):
         run_case(case, out, material=mat, console=False)
@@ -131,7 +131,7 @@ class FailsFirst(NanFirst):
 
 def test_a_trial_error_is_cut_back_and_a_material_error_stops_at_once():
     from multiscale.material import MaterialError, TrialError
-    case = tiny("loading.target_axial_strain=0.002")
+    case = tiny("loading.target=0.002")
     model = build_model(case)
     state = solver.run(model, FailsFirst(model.n_points, 1e5, TrialError("an RVE came apart")), case.newton,
                        1e-3, target_strain=0.002)
@@ -152,12 +152,12 @@ def test_cli_exit_1_on_non_convergence(tmp_path, capsys):
 
 def test_cli_run_and_resume_with_longer_target(tmp_path):
     out = str(tmp_path / "run")
-    assert main(["run", TINY, "--out", out, "--set", "loading.target_axial_strain=0.002"]) == 0
+    assert main(["run", TINY, "--out", out, "--set", "loading.target=0.002"]) == 0
     assert main(["run", TINY, "--out", out]) == 2  # refuses to overwrite
-    assert main(["run", TINY, "--resume", out, "--set", "geometry.nx=4"]) == 2
-    assert main(["run", TINY, "--resume", out, "--set", "loading.target_axial_strain=0.003"]) == 0
+    assert main(["run", TINY, "--resume", out, "--set", "problem.nx=4"]) == 2
+    assert main(["run", TINY, "--resume", out, "--set", "loading.target=0.003"]) == 0
     assert [r["step"] for r in platen_rows(out)] == ["1", "2", "3"]
-    assert cases.load(os.path.join(out, "case.toml")).loading.target_axial_strain == 0.003
+    assert cases.load(os.path.join(out, "case.toml")).loading.target == 0.003
 
 
 def test_shear_strain_measure():
@@ -175,7 +175,7 @@ class WithMicro(NanFirst):
 
 
 def test_micro_state_goes_to_gauss_h5_and_xdmf(tmp_path):
-    case = tiny("loading.target_axial_strain=0.002", "output.fields_every=2")
+    case = tiny("loading.target=0.002", "output.fields_every=2")
     model = build_model(case)
     out = str(tmp_path / "run")
     run_case(case, out, material=WithMicro(model.n_points, 1e5), console=False)
@@ -214,10 +214,10 @@ def test_aitken_and_anderson_cut_iterations_for_a_too_stiff_tangent():
     from multiscale.__main__ import build_model
     iterations = {}
     for acc in ("none", "aitken", "anderson"):
-        case = tiny("loading.target_axial_strain=0.002", f"newton.acceleration={acc}",
+        case = tiny("loading.target=0.002", f"newton.acceleration={acc}",
                     "newton.residual_rtol=1e-8", "newton.displacement_rtol=1e-8", "newton.max_iterations=60")
         model = build_model(case)
-        mat = StiffTangent(model.n_points, case.boundary.confining_pressure)
+        mat = StiffTangent(model.n_points, case.problem.confining_pressure)
         state = solver.run(model, mat, case.newton, 1e-3, target_strain=0.002)
         iterations[acc] = [r["newton_iterations"] for r in state.records]
         assert state.step == 2
@@ -229,7 +229,7 @@ def test_displacement_criterion_accepts_a_still_iterate_under_the_cap_only():
     """criterion = "displacement" takes a step once the correction is small, whatever residual
     is left under residual_cap; "residual" also asks for residual_rtol (1e-12, out of reach)."""
     from multiscale.__main__ import build_model
-    base = ("loading.target_axial_strain=0.002", "newton.acceleration=none", "newton.residual_rtol=1e-12",
+    base = ("loading.target=0.002", "newton.acceleration=none", "newton.residual_rtol=1e-12",
             "newton.displacement_rtol=1e-2", "newton.max_iterations=10", "newton.max_cutbacks=0")
     results = {}
     for crit, cap in (("residual", 0.5), ("displacement", 0.5), ("displacement", 1e-9)):
@@ -248,7 +248,7 @@ def test_displacement_criterion_accepts_a_still_iterate_under_the_cap_only():
 
 def test_carried_imbalance_is_opt_in_flagged_and_capped(tmp_path):
     from multiscale.__main__ import build_model
-    base = ("loading.target_axial_strain=0.002", "newton.acceleration=none", "newton.residual_rtol=1e-9",
+    base = ("loading.target=0.002", "newton.acceleration=none", "newton.residual_rtol=1e-9",
             "newton.displacement_rtol=1e-9", "newton.max_iterations=3", "newton.max_cutbacks=0")
     strict = tiny(*base)
     model = build_model(strict)

@@ -21,7 +21,7 @@ def platen_rows(out):
 
 def test_load_step_too_large_for_newton_recovers_by_cutback(tmp_path, rve60):
     out = tmp_path / "run"
-    r = run_cli(case_file(tmp_path, rve60, 0.016), "--out", str(out), "--set", "loading.axial_strain_increment=8e-3",
+    r = run_cli(case_file(tmp_path, rve60, 0.016), "--out", str(out), "--set", "loading.increment=8e-3",
                 "--set", "newton.max_iterations=4")
     assert r.returncode == 0, r.stderr
     rows = platen_rows(out)

@@ -23,28 +23,7 @@ for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import numpy as np  # noqa: E402
 
-SQRT2 = math.sqrt(2.0)
-
-# Table 1 of the paper and the consolidation target; one source of truth for
-# the RVE recipe (prepare_rve.py validates overrides against RANGES).
-DEFAULTS = {
-    "particles": 400,
-    "radius_min": 3e-3,
-    "radius_max": 7e-3,
-    "density": 2650.0,
-    "young": 600e6,
-    "stiffness_ratio": 0.8,
-    "friction": 0.5,
-    "damping": 0.1,
-    "thickness": 0.1,
-    "pressure": 1e5,
-    "seed": 1,
-    "timestep_factor": 1.0,
-    "consolidation_tolerance": 1e-3,
-    "unbalanced_tolerance": 1e-3,
-    "max_consolidation_steps": 400000,
-}
-
+from multiscale.tensors import SQRT2, largest_component, mandel_scale, tensor_to_mandel, voigt6_to_mandel  # noqa: E402
 
 def yade_paths():
     """Candidate folders holding YADE's Python package (Debian's yade-double)."""
@@ -135,7 +114,7 @@ def volume():
 
 def sym_to_mandel(m):
     """YADE Matrix3 (or 3x3 array) -> symmetric 2D Mandel vector."""
-    return np.array([m[0, 0], m[1, 1], SQRT2 * 0.5 * (m[0, 1] + m[1, 0])])
+    return tensor_to_mandel([[m[0, 0], m[0, 1]], [m[1, 0], m[1, 1]]])
 
 
 def mandel_to_matrix3(v):
@@ -148,19 +127,10 @@ def stress():
     return sym_to_mandel(utils.getStress())
 
 
-# YADE's Voigt order is xx, yy, zz, yz, xz, xy; the 2D in-plane rows/cols:
-_VOIGT_2D = (0, 1, 5)
-# Mandel scaling of those rows/cols (tested in tests/test_rve_tangent.py).
-_MANDEL_SCALE = np.array([1.0, 1.0, SQRT2])
-
-
 def stress_and_tangent_yade():
     """YADE's utils.getStressAndTangent converted to Mandel (stress (3,), tangent (3,3))."""
     s, t = utils.getStressAndTangent(volume(), True)
-    T = np.array([[t[i, j] for j in _VOIGT_2D] for i in _VOIGT_2D])
-    # YADE fills only the upper triangle (its Matrix6 holds plain tensor components)
-    T = np.triu(T) + np.triu(T, 1).T
-    return sym_to_mandel(s), T * np.outer(_MANDEL_SCALE, _MANDEL_SCALE)
+    return sym_to_mandel(s), voigt6_to_mandel(t, dim=2)
 
 
 def contact_arrays():
@@ -203,7 +173,7 @@ def tangent_eq1(c, vol):
     D = 0.25 * (D + D.transpose(1, 0, 2, 3) + D.transpose(0, 1, 3, 2) + D.transpose(1, 0, 3, 2))
     idx = ((0, 0), (1, 1), (0, 1))
     M = np.array([[D[a + b] for b in idx] for a in idx])
-    return M * np.outer(_MANDEL_SCALE, _MANDEL_SCALE)
+    return M * np.outer(mandel_scale(2), mandel_scale(2))
 
 
 def fabric_mandel():
@@ -249,8 +219,7 @@ def stable_timestep():
 
 def dem_steps_for(dstrain, k, min_steps):
     """n = max(min_steps, ceil(k * max|de|)) with de the tensor components."""
-    comps = np.abs([dstrain[0], dstrain[1], dstrain[2] / SQRT2])
-    return max(int(min_steps), int(math.ceil(k * float(np.max(comps)))))
+    return max(int(min_steps), int(math.ceil(k * float(largest_component(dstrain)))))
 
 
 def apply_strain(dstrain, k, min_steps, steps=None):

@@ -9,6 +9,7 @@ reset and the packing is saved with its metadata.
     python -m yade_scripts.prepare_rve --particles 400 --seed 1 --out rve/rve_400.yade.bin
 """
 import argparse
+import dataclasses
 import json
 import math
 import os
@@ -16,54 +17,14 @@ import sys
 import time
 import tomllib
 
+from multiscale import cases
 from yade_scripts import dem
 from yade_scripts.dem import O, Matrix3, Vector3
 
-# name -> (type, lower bound, lower inclusive, upper bound)
-RANGES = {
-    "particles": (int, 2, True, 100000),
-    "radius_min": (float, 0.0, False, math.inf),
-    "radius_max": (float, 0.0, False, math.inf),
-    "density": (float, 0.0, False, math.inf),
-    "young": (float, 0.0, False, math.inf),
-    "stiffness_ratio": (float, 0.0, True, math.inf),
-    "friction": (float, 0.0, True, math.pi / 2),
-    "damping": (float, 0.0, True, 1.0),
-    "thickness": (float, 0.0, False, math.inf),
-    "pressure": (float, 0.0, False, math.inf),
-    "seed": (int, 0, True, 2 ** 31 - 1),
-    "timestep_factor": (float, 0.0, False, 10.0),
-    "consolidation_tolerance": (float, 0.0, False, 1.0),
-    "unbalanced_tolerance": (float, 0.0, False, 1.0),
-    "max_consolidation_steps": (int, 1, True, 10 ** 9),
-}
-
-
 def validate(params):
-    """Return a complete, checked parameter dict; ValueError names the bad parameter."""
-    unknown = set(params) - set(DEFAULT_KEYS)
-    if unknown:
-        raise ValueError(f"unknown RVE parameter(s) {sorted(unknown)}; allowed: {sorted(DEFAULT_KEYS)}")
-    p = dict(dem.DEFAULTS)
-    p.update(params)
-    for name, (typ, lo, lo_incl, hi) in RANGES.items():
-        v = p[name]
-        if typ is int and (isinstance(v, bool) or not isinstance(v, int)):
-            raise ValueError(f"RVE parameter {name} must be an integer, got {v!r}")
-        if typ is float:
-            if isinstance(v, bool) or not isinstance(v, (int, float)):
-                raise ValueError(f"RVE parameter {name} must be a number, got {v!r}")
-            v = p[name] = float(v)
-        ok_lo = v >= lo if lo_incl else v > lo
-        if not (ok_lo and v <= hi and math.isfinite(v)):
-            lb = "[" if lo_incl else "("
-            raise ValueError(f"RVE parameter {name} must be in {lb}{lo}, {hi}], got {v!r}")
-    if not p["radius_min"] < p["radius_max"]:
-        raise ValueError(f"RVE parameters radius_min ({p['radius_min']}) must be < radius_max ({p['radius_max']})")
-    return p
-
-
-DEFAULT_KEYS = tuple(dem.DEFAULTS)
+    """Return a complete, checked parameter dict (multiscale.cases.Recipe is the one definition
+    of names, defaults and ranges); CaseError (a ValueError) names the bad parameter."""
+    return dataclasses.asdict(cases.recipe(params))
 
 
 def build_cloud(p):
@@ -190,16 +151,17 @@ def main(argv=None):
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--config", help="TOML file with RVE parameters (a table [rve] or top-level keys)")
     ap.add_argument("--out", required=True, help="packing file to write (.yade.bin, .yade.gz or .xml)")
-    for name, (typ, *_r) in RANGES.items():
-        ap.add_argument("--" + name.replace("_", "-"), dest=name, type=typ, default=None,
-                        help=f"default {dem.DEFAULTS[name]}")
+    for f in dataclasses.fields(cases.Recipe):
+        ap.add_argument("--" + f.name.replace("_", "-"), dest=f.name, type=f.metadata["kind"], default=None,
+                        help=f"default {f.default}")
     a = ap.parse_args(argv)
     params = {}
     if a.config:
         with open(a.config, "rb") as f:
             data = tomllib.load(f)
         params.update(data.get("rve", data))
-    params.update({k: getattr(a, k) for k in RANGES if getattr(a, k) is not None})
+    params.update({f.name: getattr(a, f.name) for f in dataclasses.fields(cases.Recipe)
+                   if getattr(a, f.name) is not None})
     try:
         meta = prepare(params, a.out)
     except ValueError as exc:

@@ -27,7 +27,7 @@ import traceback
 
 import numpy as np
 
-from multiscale import protocol
+from multiscale import cases, protocol
 
 
 RELAX_CHUNK = 10  # DEM steps between two equilibrium checks while relaxing
@@ -74,7 +74,7 @@ class Worker:
         self.scenes = []          # YADE scene index of each hosted RVE
         self.k = 1e5
         self.min_steps = 2
-        self.max_unbalanced = np.inf  # relax above this unbalanced-force ratio ...
+        self.max_unbalanced = 1e300   # relax above this unbalanced-force ratio ...
         self.max_relax = 0            # ... for at most this many extra DEM steps
         self.skip_below = 0.0         # continue trials: an RVE whose change is this small keeps its answer
         self.probe = 0.0              # > 0: finite-difference tangent with probes of this strain
@@ -112,24 +112,18 @@ class Worker:
 
     def _set_stepping(self, h):
         k, m = h.get("dem_steps_per_strain", self.k), h.get("min_dem_steps", self.min_steps)
-        if not isinstance(k, (int, float)) or not k > 0:
-            raise RequestError(f"dem_steps_per_strain must be > 0, got {k!r}")
-        if not isinstance(m, int) or m < 1:
-            raise RequestError(f"min_dem_steps must be an integer >= 1, got {m!r}")
         u, r = h.get("max_unbalanced", self.max_unbalanced), h.get("max_relax_steps", self.max_relax)
-        if not isinstance(u, (int, float)) or not u > 0:
-            raise RequestError(f"max_unbalanced must be > 0, got {u!r}")
-        if not isinstance(r, int) or r < 0:
-            raise RequestError(f"max_relax_steps must be an integer >= 0, got {r!r}")
-        skip = h.get("skip_below", self.skip_below)
-        if not isinstance(skip, (int, float)) or not skip >= 0:
-            raise RequestError(f"skip_below must be >= 0, got {skip!r}")
+        skip, probe = h.get("skip_below", self.skip_below), h.get("probe_strain", self.probe)
+        values = {"dem_steps_per_strain": k, "min_dem_steps": m, "max_unbalanced": u, "max_relax_steps": r,
+                  "skip_strain_change": skip}
+        if probe != 0:  # 0: no probes (not the perturbation tangent)
+            values["probe_strain"] = probe
+        try:  # the one validator of these values (a driver sends them checked already)
+            cases.check_section("material", values)
+        except cases.CaseError as exc:
+            raise RequestError(str(exc)) from None
         self.k, self.min_steps, self.max_unbalanced, self.max_relax = float(k), m, float(u), r
-        self.skip_below = float(skip)
-        probe = h.get("probe_strain", self.probe)
-        if not isinstance(probe, (int, float)) or not 0 <= probe < 0.1:
-            raise RequestError(f"probe_strain must be in [0, 0.1), got {probe!r}")
-        self.probe = float(probe)
+        self.skip_below, self.probe = float(skip), float(probe)
 
     def _check_strain(self, arrays):
         de = arrays.get("dstrain")

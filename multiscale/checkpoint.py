@@ -1,0 +1,55 @@
+"""Checkpoints: a folder per converged step, written atomically (a temporary folder, then a
+rename), holding the FEM state (mesh coordinates, accumulated strain, the load, the records
+so far) and the material's committed state (the RVE packings). The two newest are kept."""
+import os
+import shutil
+
+import numpy as np
+
+
+def save_checkpoint(directory, model, material, state):
+    """Write directory/step_NNNNNN atomically; keep the two newest."""
+    os.makedirs(directory, exist_ok=True)
+    final = os.path.join(directory, f"step_{state.step:06d}")
+    if os.path.isdir(final):
+        return final  # a step index names one converged state; it is written already
+    tmp = os.path.join(directory, f".tmp_step_{state.step:06d}")
+    shutil.rmtree(tmp, ignore_errors=True)
+    os.makedirs(tmp)
+    keys = list(state.records[0]) if state.records else []
+    rec = {f"record_{k}": np.array([r[k] for r in state.records]) for k in keys}
+    np.savez(os.path.join(tmp, "fem.npz"), coordinates=model.coordinates(), strain=state.strain,
+             step=state.step, load=state.load, step_size=state.step_size, record_keys=np.array(keys, dtype=str),
+             residual=np.zeros(0) if state.residual is None else state.residual, **rec)
+    material.save_state(tmp)
+    os.rename(tmp, final)
+    for old in sorted(_complete_checkpoints(directory))[:-2]:
+        shutil.rmtree(os.path.join(directory, old), ignore_errors=True)
+    return final
+
+
+def _complete_checkpoints(directory):
+    if not os.path.isdir(directory):
+        return []
+    return [d for d in os.listdir(directory) if d.startswith("step_")]
+
+
+def latest_checkpoint(directory):
+    """Path of the newest complete checkpoint in directory, or None."""
+    names = sorted(_complete_checkpoints(directory))
+    return os.path.join(directory, names[-1]) if names else None
+
+
+def load_checkpoint(path, model, material):
+    """Restore mesh coordinates and the material from a checkpoint folder; return the State."""
+    from multiscale.solver import State
+    with np.load(os.path.join(path, "fem.npz")) as z:
+        model.set_coordinates(z["coordinates"])
+        n = int(z["step"])
+        keys = [str(k) for k in z["record_keys"]]
+        records = [{k: z[f"record_{k}"][i].item() for k in keys} for i in range(n)]
+        state = State(strain=z["strain"].copy(), step_size=float(z["step_size"]), step=n,
+                      load=float(z["load"]), records=records,
+                      residual=z["residual"].copy() if z["residual"].size else None)
+    material.load_state(path)
+    return state

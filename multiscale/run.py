@@ -1,0 +1,113 @@
+"""Build a problem, its FEM model and its material from a case, and run it into a folder.
+What the CLI and the tests call; nothing here parses arguments."""
+import logging
+import os
+import time
+
+from multiscale import cases, checkpoint, problems, solver
+from multiscale.cases import CaseError
+
+log = logging.getLogger("multiscale")
+
+
+def build_problem(case):
+    """(problem, model) of a case; a mesh or boundary that does not fit is a CaseError."""
+    from multiscale import fem
+    problem = problems.build(case.problem)
+    spec = case.problem
+    if getattr(spec, "mesh_file", "") and not os.path.isfile(spec.mesh_file):
+        hint = " (make meshes builds the shipped ones)" if spec.mesh_file.endswith(".msh") else ""
+        raise CaseError(f"problem.mesh_file: file not found: {spec.mesh_file}{hint}")
+    try:
+        mesh = problem.mesh()
+        dirichlet, tractions = problem.conditions(mesh)
+        model = fem.Model(mesh, dirichlet, tractions, free=problem.free)
+    except ValueError as exc:  # a mesh file that does not fit, a missing or unused boundary
+        raise CaseError(f"problem: {exc}") from exc
+    return problem, model
+
+
+def build_model(case):
+    return build_problem(case)[1]
+
+
+def build_material(case, problem, n_points):
+    """The material from the case: linear elastic starts at the problem's initial stress;
+    the RVE pool loads its packing (already consolidated at that stress)."""
+    m = case.material
+    if m.type == "linear_elastic":
+        from multiscale.material import LinearElastic
+        return LinearElastic(n_points, m.young, m.poisson, initial_stress=problem.initial_stress())
+    if not os.path.isfile(m.packing):
+        raise CaseError(f"material.packing: file not found: {m.packing}")
+    from multiscale.pool import RvePool
+    try:
+        pool = RvePool(m.packing, n_points, workers=m.workers or None, dem_steps_per_strain=m.dem_steps_per_strain,
+                       min_dem_steps=m.min_dem_steps, trial_mode=m.trial_mode, max_unbalanced=m.max_unbalanced,
+                       max_relax_steps=m.max_relax_steps, tangent=m.tangent, probe_strain=m.probe_strain,
+                       skip_below=m.skip_strain_change)
+    except ValueError as exc:  # e.g. a packing whose time step is unstable
+        raise CaseError(f"material.packing: {exc}") from exc
+    log.info("RVE pool: %d RVEs on %d workers (process groups %s)", n_points, pool.n_workers,
+             " ".join(str(p.pid) for p in pool.procs))
+    return pool
+
+
+def run_case(case, out_dir, resume=False, material=None, console=True):
+    """Run (or, with resume, continue from out_dir/checkpoint) a case into out_dir; returns the
+    final solver.State. A material passed in is used instead of build_material and not closed."""
+    from multiscale.output import RunOutput, remove_logging, setup_logging
+    os.makedirs(out_dir, exist_ok=True)
+    handlers = setup_logging(out_dir, console)
+    own_material = material is None
+    output = None
+    try:
+        problem, model = build_problem(case)
+        if own_material:
+            material = build_material(case, problem, model.n_points)
+        checkpoint_dir = os.path.join(out_dir, "checkpoint")
+        state = None
+        if resume:
+            path = checkpoint.latest_checkpoint(checkpoint_dir)
+            if path is None:
+                raise CaseError(f"--resume: no checkpoint in {checkpoint_dir}")
+            state = checkpoint.load_checkpoint(path, model, material)
+            log.info("resuming from %s (step %d, %s %.5f)", path, state.step, problem.load_name, state.load)
+        output = RunOutput(out_dir, case, cases.to_toml(case), problem, model, None if state is None else state.step)
+        lo = case.loading
+        log.info("run %s: %s; %d Gauss points, increment %g, target %g of %s", out_dir, problem.describe(),
+                 model.n_points, lo.increment, lo.target, problem.load_name)
+        started, output_seconds = time.perf_counter(), [0.0]
+
+        def on_step(*args):
+            t = time.perf_counter()
+            output.write_step(*args)
+            output_seconds[0] += time.perf_counter() - t
+
+        try:
+            return solver.run(problem, model, material, case.newton, lo.increment, target=lo.target,
+                              n_steps=lo.steps or None, state=state, on_step=on_step,
+                              on_iteration=output.log_iteration, checkpoint_dir=checkpoint_dir,
+                              checkpoint_every=case.output.checkpoint_every)
+        finally:
+            _log_time_split(material, time.perf_counter() - started, output_seconds[0])
+    finally:
+        if output is not None:
+            output.close()
+        if own_material and material is not None:
+            material.close()
+        remove_logging(handlers)
+
+
+def _log_time_split(material, total, output_seconds):
+    """Where the time of the run went (RVE pools report their own timings)."""
+    t = getattr(material, "timing", None)
+    if not t or total <= 0:
+        return
+    waits = t["wall_seconds"] + t["commit_seconds"]
+    log.info("time split over %.1f s: waiting for RVE trials %.1f s (%.0f %%; DEM stepping %.1f s summed over "
+             "workers), commits %.1f s, output %.1f s (%.0f %%), FEM assembly, solves and the rest %.1f s (%.0f %%); "
+             "%d trials, %d RVE runs skipped as unchanged", total, t["wall_seconds"], 100 * t["wall_seconds"] / total,
+             t["dem_seconds"], t["commit_seconds"], output_seconds, 100 * output_seconds / total,
+             total - waits - output_seconds, 100 * (total - waits - output_seconds) / total, t["trials"],
+             t.get("skipped", 0))
