@@ -77,7 +77,7 @@ def newton_map(runs):
                                           f"loading.target={2 * h}", "newton.max_iterations=10",
                                           f"newton.max_cutbacks={cut}", "newton.carry_imbalance=false",
                                           "newton.criterion=residual", "newton.residual_cap=0.03"])
-                row.update(mode="load step too large for Newton", knob="axial_strain_increment"
+                row.update(mode="load step too large for Newton", knob="loading.increment"
                            + (" (cut-backs allowed)" if cut else " (no cut-back)"), value=h, tangent=tangent)
                 rows.append(row)
     return rows

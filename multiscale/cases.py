@@ -32,6 +32,10 @@ def _s(default, choices=None):
     return dict(default=default, metadata=dict(kind=str, choices=choices))
 
 
+def _ints(default):
+    return dict(default=tuple(default), metadata=dict(kind=tuple, item=int))
+
+
 def field(spec):
     return dataclasses.field(default=spec["default"], metadata=spec["metadata"])
 
@@ -63,7 +67,10 @@ class Footing:
     # gmsh .msh with physical groups footing, surface, symmetry, side, base (meshes/footing.geo)
     mesh_file: str = field(_s("meshes/footing.msh"))
     surcharge: float = field(_f(1e5, lo=0))  # Pa on the free surface, and the initial isotropic stress
-    # rough: no horizontal slip under the footing; smooth: free slip
+    # "displacement": a rigid footing pushed down (load parameter settlement / B);
+    # "pressure": a flexible strip load (load parameter: net pressure / surcharge)
+    control: str = field(_s("displacement", ("displacement", "pressure")))
+    # rough: no horizontal slip under a rigid footing; smooth: free slip
     interface: str = field(_s("rough", ("rough", "smooth")))
 
 
@@ -99,6 +106,17 @@ class Material:
     # "perturbation": measured on each trial state by three probes of probe_strain
     tangent: str = field(_s("kr", ("kr", "initial", "perturbation")))
     probe_strain: float = field(_f(1e-4, lo=0, hi=0.05, lo_open=True))
+    # mixed fidelity (docs/footing.md): a Gauss point whose stress ratio q/|p| is below this is answered
+    # by its RVE's last answer and tangent, sigma = sigma_rve + D (strain since its RVE last ran), not by
+    # a DEM run; it goes back to its RVE (for the rest of the step, never the other way inside a step)
+    # once that predicted ratio reaches the threshold or its strain since the last run passes
+    # surrogate_refresh; 0 = every point runs its RVE
+    surrogate_ratio: float = field(_f(0.0, lo=0, hi=1.0))
+    surrogate_refresh: float = field(_f(1e-3, lo=0, lo_open=True))
+    # heterogeneous RVE fields: packing holds "{seed}" and every Gauss point gets one of packing_seeds,
+    # drawn by a generator seeded with assignment_seed; () = the one packing file everywhere
+    packing_seeds: tuple = field(_ints(()))
+    assignment_seed: int = field(_i(1, lo=0))
     young: float = field(_f(1e8, lo=0, lo_open=True))
     poisson: float = field(_f(0.3, lo=-1, hi=0.4999, lo_open=True))
 
@@ -206,6 +224,11 @@ def _check(section, f, value):
             raise CaseError(f"{key} must be {'>' if m['lo_open'] else '>='} {lo:g}, got {value:g}")
         if hi is not None and value > hi:
             raise CaseError(f"{key} must be <= {hi:g}, got {value:g}")
+    elif kind is tuple:
+        if not isinstance(value, (list, tuple)) or not all(
+                isinstance(v, m["item"]) and not isinstance(v, bool) for v in value):
+            raise CaseError(f"{key} must be a list of {m['item'].__name__}s, got {value!r}")
+        value = tuple(value)
     elif kind is bool:
         if not isinstance(value, bool):
             raise CaseError(f"{key} must be true or false, got {value!r}")
@@ -260,7 +283,7 @@ def from_dict(data):
         cls = SECTIONS[name]
         if name == "problem":
             kind = table.get("type")
-            if kind not in PROBLEMS:
+            if not isinstance(kind, str) or kind not in PROBLEMS:
                 raise CaseError(f"problem.type must be one of {', '.join(map(repr, PROBLEMS))}, got {kind!r}")
             cls = PROBLEMS[kind]
         sections[name] = _table(name, cls, table)
@@ -274,6 +297,13 @@ def _cross_check(case):
     if pr.type == "biaxial" and pr.mesh_file == "" and pr.platens == "smooth" and pr.nx % 2:
         raise CaseError(f"problem.nx must be even with smooth platens (the bottom-centre node "
                         f"is fixed in x), got {pr.nx}")
+    if pr.type == "footing" and pr.control == "pressure" and not pr.surcharge > 0:
+        raise CaseError("problem.surcharge must be > 0 with problem.control = 'pressure' (the load parameter is "
+                        f"the net footing pressure in units of it), got {pr.surcharge:g}")
+    m = case.material
+    if m.type == "rve" and bool(m.packing_seeds) != ("{seed}" in m.packing):
+        raise CaseError("material.packing must hold \"{seed}\" exactly when material.packing_seeds is not empty "
+                        f"(got packing {m.packing!r}, packing_seeds {list(m.packing_seeds)})")
     if case.material.skip_strain_change > 0 and case.material.trial_mode != "continue":
         raise CaseError("material.skip_strain_change must be 0 unless material.trial_mode is 'continue' "
                         f"(a rollback trial has no previous answer to keep), got {case.material.skip_strain_change:g}")
@@ -339,7 +369,9 @@ def _toml_value(v):
     if isinstance(v, float):
         return repr(v) if math.isfinite(v) else ("nan" if v != v else ("inf" if v > 0 else "-inf"))
     if isinstance(v, str):
-        return json.dumps(v)  # JSON string escapes are valid TOML basic-string escapes
+        return json.dumps(v)
+    if isinstance(v, (tuple, list)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"  # JSON string escapes are valid TOML basic-string escapes
     raise TypeError(f"cannot write {v!r} as TOML")
 
 

@@ -18,8 +18,12 @@ import numpy as np
 
 from multiscale import cases, protocol
 from multiscale.material import Material, MaterialError, TrialError, check_strain_increment
+from multiscale.tensors import largest_component, stress_ratio
 
 log = logging.getLogger("multiscale")
+
+
+SECANT_RANGE = (0.02, 1.0)  # the cheap model's fitted stiffness factor, bounded
 
 
 class WorkerError(RuntimeError):
@@ -58,7 +62,7 @@ def _project_root():
 class RvePool(Material):
     def __init__(self, packing, n_points, workers=None, dem_steps_per_strain=1e5, min_dem_steps=2,
                  trial_mode="rollback", max_unbalanced=0.02, max_relax_steps=1000, tangent="kr", probe_strain=1e-4, skip_below=0.0,
-                 host="127.0.0.1",
+                 surrogate_ratio=0.0, surrogate_refresh=1e-3, host="127.0.0.1",
                  start_timeout=120.0, python=None):
         """trial_mode "rollback": every trial starts from the committed state (exact);
         "continue": a trial within a load step continues the previous one, applying only
@@ -74,12 +78,15 @@ class RvePool(Material):
         probe-free run (4 extra DEM runs of k * probe_strain + 1 steps per RVE and trial, each in
         a forked copy).
         skip_below: continue trials only; an RVE whose strain increment changed by at most this
-        (largest Mandel component) since it last ran is not stepped and keeps its answer."""
+        (largest Mandel component) since it last ran is not stepped and keeps its answer.
+        surrogate_ratio > 0: mixed fidelity (cases.Material says how); 0: every RVE runs."""
         # the one validator of these values (a ValueError naming material.<key>)
         cases.check_section("material", dict(
             dem_steps_per_strain=dem_steps_per_strain, min_dem_steps=min_dem_steps, trial_mode=trial_mode,
             max_unbalanced=max_unbalanced, max_relax_steps=max_relax_steps, tangent=tangent,
-            probe_strain=probe_strain, skip_strain_change=skip_below))
+            probe_strain=probe_strain, skip_strain_change=skip_below, surrogate_ratio=surrogate_ratio,
+            surrogate_refresh=surrogate_refresh))
+        self.surrogate_ratio, self.surrogate_refresh = float(surrogate_ratio), float(surrogate_refresh)
         if skip_below > 0 and trial_mode != "continue":
             raise cases.CaseError("material.skip_strain_change must be 0 unless material.trial_mode is 'continue'")
         self.skip_below = float(skip_below)
@@ -125,6 +132,15 @@ class RvePool(Material):
             self.tangent = np.concatenate([r[1]["tangent"] for r in reply])
             self.initial_tangent = self.tangent.copy()
             self._check_timestep(reply, paths)
+            # mixed fidelity: each RVE's answer when it last ran, and the strain the cheap model
+            # took for it since (committed values)
+            self.rve_stress, self.rve_tangent = self.stress.copy(), self.tangent.copy()
+            self.secant = np.full(self.n_points, np.nan)  # fitted at each run; NaN: not run yet
+            self.lag = np.zeros((self.n_points, 3))
+            self._dem = None  # the points run by their RVE in this step (it only grows inside a step)
+            self._acc_steps = np.zeros(self.n_points, dtype=np.int64)  # DEM steps of this step so far
+            self.step_dem_steps = np.zeros(self.n_points, dtype=np.int64)  # ... of the committed step
+            self.step_surrogate = np.zeros(self.n_points, dtype=bool)
         except BaseException:
             self.close()
             raise
@@ -225,7 +241,12 @@ class RvePool(Material):
         de = check_strain_increment(dstrain, self.n_points)
         t0 = time.perf_counter()
         head = {"continue": self.trial_mode == "continue" and not self._fresh}
-        reply = self._scatter("trial", [(head, {"dstrain": de[a:b]}) for a, b in self.blocks])
+        if self.surrogate_ratio > 0:
+            send, guess = self._select(de)
+            reply = self._scatter("trial", [(head, {"dstrain": send[a:b], "active": self._dem[a:b]})
+                                            for a, b in self.blocks])
+        else:
+            reply = self._scatter("trial", [(head, {"dstrain": de[a:b]}) for a, b in self.blocks])
         self._fresh = False
         wall = time.perf_counter() - t0
         cat = {k: np.concatenate([r[1][k] for r in reply]) for k in reply[0][1]}
@@ -235,8 +256,12 @@ class RvePool(Material):
         self.timing["wall_seconds"] += wall
         self.timing["trials"] += 1
         self.timing["skipped"] += sum(r[0].get("skipped", 0) for r in reply)
+        self._acc_steps += cat["dem_steps"]
         if self.tangent_kind == "initial":
             cat["tangent"] = self.initial_tangent
+        if self.surrogate_ratio > 0:
+            cheap = ~self._dem
+            cat["stress"][cheap], cat["tangent"][cheap] = guess[cheap], self.rve_tangent[cheap]
         self._trial = (cat["stress"], cat["tangent"])
         unb = cat["unbalanced"]
         apart = np.flatnonzero(np.isnan(unb))  # YADE's ratio is NaN without a single contact
@@ -254,6 +279,19 @@ class RvePool(Material):
                 f"(now {self.k:g}) or material.max_relax_steps (now {self.max_relax_steps})")
         return cat["stress"].copy(), cat["tangent"].copy()
 
+    def _select(self, de):
+        """Mixed fidelity: which points run their RVE in this trial, the strain they are sent
+        (everything since the RVE last ran), and the cheap model's stress for all."""
+        total = self.lag + de
+        scale = np.nan_to_num(self.secant, nan=1.0)[:, None]
+        guess = self.rve_stress + scale * np.einsum("nij,nj->ni", self.rve_tangent, total)
+        if self._dem is None:  # the step's first trial: by the committed state; a point whose
+            # RVE has not run yet has no fitted model
+            self._dem = (stress_ratio(self.stress) >= self.surrogate_ratio) | np.isnan(self.secant)
+        self._dem |= (stress_ratio(guess) >= self.surrogate_ratio) | (largest_component(total) > self.surrogate_refresh)
+        self._total = total
+        return np.where(self._dem[:, None], total, 0.0), guess
+
     def rollback(self):
         """Drop the pending trial: the next evaluate starts from the committed state
         (the workers learn it with that trial, no message of its own)."""
@@ -270,12 +308,30 @@ class RvePool(Material):
             p.poll()
         self.timing["commits"] += 1
         self.stress, self.tangent = self._trial
+        self.step_dem_steps, self._acc_steps = self._acc_steps, np.zeros(self.n_points, dtype=np.int64)
+        if self.surrogate_ratio > 0:
+            ran = self._dem
+            # the cheap model of a point is its RVE's last tangent scaled by how the RVE answered
+            # its last run: the Kruyt-Rothenburg tangent holds every contact stiff, and a packing
+            # that slides is softer by a factor this secant measures
+            de, ds = self._total[ran], self.stress[ran] - self.rve_stress[ran]
+            stiff = np.einsum("ni,nij,nj->n", de, self.tangent[ran], de)
+            work = np.einsum("ni,ni->n", ds, de)
+            fit = np.divide(work, stiff, out=np.ones_like(work), where=stiff > 0)
+            self.secant[ran] = np.clip(fit, SECANT_RANGE[0], SECANT_RANGE[1])
+            self.rve_stress[ran], self.rve_tangent[ran] = self.stress[ran], self.tangent[ran]
+            self.lag = np.where(ran[:, None], 0.0, self._total)
+            self.step_surrogate, self._dem = ~ran, None
         self._trial = None
         self._fresh = True
 
     def micro_state(self):
         reply = self._scatter("state", [({}, None)] * self.n_workers)
-        return {k: np.concatenate([r[1][k] for r in reply]) for k in reply[0][1]}
+        out = {k: np.concatenate([r[1][k] for r in reply]) for k in reply[0][1]}
+        out["dem_steps"] = self.step_dem_steps  # of the committed step, every attempt and trial
+        if self.surrogate_ratio > 0:
+            out["surrogate"] = self.step_surrogate.astype(float)  # 1: answered by the cheap model
+        return out
 
     def save_packings(self, indices, paths):
         """Save the committed packings of the given RVEs (Gauss-point indices) to files."""
@@ -294,6 +350,9 @@ class RvePool(Material):
         np.save(os.path.join(directory, "rve_stress.npy"), self.stress)
         np.save(os.path.join(directory, "rve_tangent.npy"), self.tangent)
         np.save(os.path.join(directory, "rve_initial_tangent.npy"), self.initial_tangent)
+        np.savez(os.path.join(directory, "rve_surrogate.npz"), rve_stress=self.rve_stress, secant=self.secant,
+                 rve_tangent=self.rve_tangent, lag=self.lag, step_dem_steps=self.step_dem_steps,
+                 step_surrogate=self.step_surrogate)
 
     def load_state(self, directory):
         """Replace every RVE by the packing a save_state wrote (resume from a checkpoint)."""
@@ -305,6 +364,11 @@ class RvePool(Material):
         initial = os.path.join(directory, "rve_initial_tangent.npy")
         if os.path.isfile(initial):  # checkpoints written before the option have none
             self.initial_tangent = np.load(initial)
+        with np.load(os.path.join(directory, "rve_surrogate.npz")) as z:
+            self.rve_stress, self.rve_tangent, self.lag = z["rve_stress"], z["rve_tangent"], z["lag"]
+            self.secant = z["secant"]
+            self.step_dem_steps, self.step_surrogate = z["step_dem_steps"], z["step_surrogate"]
+        self._dem, self._acc_steps = None, np.zeros(self.n_points, dtype=np.int64)
         self._trial = None
         self._fresh = True
 

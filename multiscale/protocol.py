@@ -30,7 +30,7 @@ MAC_LEN = 32
 MAX_JSON = 1 << 20
 MAX_BLOB = 1 << 30
 # only plain numeric arrays travel: no object dtypes, hence nothing to unpickle
-DTYPES = {"<f8", "<i8", "<u1"}
+DTYPES = {"<f8", "<i8", "|u1"}  # bool arrays travel as uint8 (numpy spells its byte order "|")
 SECRET_ENV = "MULTISCALE_SECRET"
 
 

@@ -16,7 +16,7 @@ import sys
 import numpy as np
 
 from multiscale import analysis, plots
-from multiscale.material import fabric_anisotropy
+from multiscale.tensors import fabric_anisotropy
 
 
 def _final_checkpoint(run_dir):

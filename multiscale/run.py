@@ -4,6 +4,8 @@ import logging
 import os
 import time
 
+import numpy as np
+
 from multiscale import cases, checkpoint, problems, solver
 from multiscale.cases import CaseError
 
@@ -38,19 +40,35 @@ def build_material(case, problem, n_points):
     if m.type == "linear_elastic":
         from multiscale.material import LinearElastic
         return LinearElastic(n_points, m.young, m.poisson, initial_stress=problem.initial_stress())
-    if not os.path.isfile(m.packing):
-        raise CaseError(f"material.packing: file not found: {m.packing}")
+    paths = packing_paths(m, n_points)
     from multiscale.pool import RvePool
     try:
-        pool = RvePool(m.packing, n_points, workers=m.workers or None, dem_steps_per_strain=m.dem_steps_per_strain,
+        pool = RvePool(paths, n_points, workers=m.workers or None, dem_steps_per_strain=m.dem_steps_per_strain,
                        min_dem_steps=m.min_dem_steps, trial_mode=m.trial_mode, max_unbalanced=m.max_unbalanced,
                        max_relax_steps=m.max_relax_steps, tangent=m.tangent, probe_strain=m.probe_strain,
-                       skip_below=m.skip_strain_change)
+                       skip_below=m.skip_strain_change, surrogate_ratio=m.surrogate_ratio,
+                       surrogate_refresh=m.surrogate_refresh)
     except ValueError as exc:  # e.g. a packing whose time step is unstable
         raise CaseError(f"material.packing: {exc}") from exc
     log.info("RVE pool: %d RVEs on %d workers (process groups %s)", n_points, pool.n_workers,
              " ".join(str(p.pid) for p in pool.procs))
     return pool
+
+
+def packing_paths(m, n_points):
+    """The packing file of every Gauss point: material.packing, or with material.packing_seeds one
+    of its seeds per point, drawn by a generator seeded with material.assignment_seed."""
+    if m.packing_seeds:
+        rng = np.random.default_rng(m.assignment_seed)
+        seeds = np.asarray(m.packing_seeds)[rng.integers(len(m.packing_seeds), size=n_points)]
+        paths = [m.packing.replace("{seed}", str(s)) for s in seeds]
+    else:
+        paths = [m.packing] * n_points
+    for p in sorted(set(paths)):
+        if not os.path.isfile(p):
+            hint = " (make rve-seeds prepares a seed list)" if m.packing_seeds else ""
+            raise CaseError(f"material.packing: file not found: {p}{hint}")
+    return paths
 
 
 def run_case(case, out_dir, resume=False, material=None, console=True):

@@ -35,18 +35,38 @@ def test_paper_cases():
     assert cases.differences(smooth, rough) == ["problem.platens"]
 
 
+PROBLEM = '[problem]\ntype = "biaxial"\n'
+MATERIAL = '[material]\ntype = "linear_elastic"\n'
+BASE = PROBLEM + MATERIAL  # the least a case names
+
+
 @pytest.mark.parametrize("text, message", [
-    ("[newton]\nmax_iterations = 0\n", "newton.max_iterations must be an integer >= 1, got 0"),
-    ("[newton]\nmax_iteration = 3\n", "unknown key newton.max_iteration"),
-    ("[solver]\nx = 1\n", "unknown section [solver]"),
-    ("[geometry]\nnx = 4.0\n", "problem.nx must be an integer"),
-    ("[geometry]\nwidth = \"wide\"\n", "problem.width must be a number"),
-    ("[geometry]\nwidth = -1.0\n", "problem.width must be > 0"),
-    ("[boundary]\nplatens = \"sticky\"\n", "problem.platens must be one of"),
-    ("[material]\nworkers = true\n", "material.workers must be an integer"),
-    ("[material]\npoisson = 0.5\n", "material.poisson must be <= 0.4999"),
-    ("[geometry]\nnx = 3\n", "problem.nx must be even with smooth platens"),
-    ("newton = 3\n", "newton must be a section"),
+    (BASE + "[newton]\nmax_iterations = 0\n", "newton.max_iterations must be an integer >= 1, got 0"),
+    (BASE + "[newton]\nmax_iteration = 3\n", "unknown key newton.max_iteration"),
+    (BASE + "[solver]\nx = 1\n", "unknown section [solver]"),
+    (PROBLEM + "nx = 4.0\n" + MATERIAL, "problem.nx must be an integer"),
+    (PROBLEM + "width = \"wide\"\n" + MATERIAL, "problem.width must be a number"),
+    (PROBLEM + "width = -1.0\n" + MATERIAL, "problem.width must be > 0"),
+    (PROBLEM + "platens = \"sticky\"\n" + MATERIAL, "problem.platens must be one of"),
+    (PROBLEM + "[material]\ntype = \"linear_elastic\"\nworkers = true\n", "material.workers must be an integer"),
+    (PROBLEM + "[material]\ntype = \"linear_elastic\"\npoisson = 0.5\n", "material.poisson must be <= 0.4999"),
+    (PROBLEM + "nx = 3\n" + MATERIAL, "problem.nx must be even with smooth platens"),
+    ("newton = 3\n" + BASE, "newton must be a section"),
+    # nothing runs on defaults alone: a case names its problem and its material
+    ("", "problem.type is required"),
+    ("[problem]\nnx = 4\n" + MATERIAL, "problem.type is required"),
+    (PROBLEM, "material.type is required"),
+    ('[problem]\ntype = "triaxial"\n' + MATERIAL, "problem.type must be one of 'biaxial', 'footing', got 'triaxial'"),
+    ("[problem]\ntype = 3\n" + MATERIAL, "problem.type must be one of"),
+    ("[problem]\ntype = [\"biaxial\"]\n" + MATERIAL, "problem.type must be one of"),
+    (PROBLEM + "surcharge = 1e5\n" + MATERIAL, "unknown key problem.surcharge"),  # a footing key
+    # the sections and keys of earlier case files say where they went
+    (BASE + "[geometry]\nnx = 4\n", "unknown section [geometry]: its keys are now in [problem]"),
+    (BASE + "[boundary]\nplatens = \"rough\"\n", "unknown section [boundary]: its keys are now in [problem]"),
+    (BASE + "[loading]\naxial_strain_increment = 1e-3\n",
+     "unknown key loading.axial_strain_increment (now loading.increment)"),
+    (BASE + "[loading]\ntarget_axial_strain = 0.01\n", "unknown key loading.target_axial_strain (now loading.target)"),
+    (BASE + "[loading]\nincrement = 0.02\ntarget = 0.01\n", "loading.increment must be <= loading.target"),
 ])
 def test_errors_name_the_key(tmp_path, text, message):
     with pytest.raises(CaseError) as err:
@@ -55,14 +75,18 @@ def test_errors_name_the_key(tmp_path, text, message):
 
 
 def test_defaults_and_int_to_float():
-    case = cases.from_dict({"boundary": {"confining_pressure": 200000}})
+    case = cases.from_dict({"problem": {"type": "biaxial", "confining_pressure": 200000},
+                            "material": {"type": "linear_elastic"}})
     assert case.problem.confining_pressure == 200000.0
     assert isinstance(case.problem.confining_pressure, float)
-    assert case.geometry == cases.Geometry()
+    assert dataclasses.replace(case.problem, confining_pressure=1e5) == cases.Biaxial()
+    assert case.loading == cases.Loading() and case.newton == cases.Newton()
+    footing = cases.from_dict({"problem": {"type": "footing"}, "material": {"type": "linear_elastic"}})
+    assert footing.problem == cases.Footing()
 
 
 def test_overrides_are_toml_values(tmp_path):
-    path = write(tmp_path, "[geometry]\nnx = 4\n")
+    path = write(tmp_path, PROBLEM + "nx = 4\n" + MATERIAL)
     case = cases.load(path, ["problem.nx=6", "problem.platens=rough", "newton.residual_rtol=1e-6",
                              'material.packing="a b.bin"'])
     assert case.problem.nx == 6
@@ -73,8 +97,13 @@ def test_overrides_are_toml_values(tmp_path):
         cases.load(path, ["newton.max_cutbacks=two"])
     with pytest.raises(CaseError, match="unknown key loading.stepz"):
         cases.load(path, ["loading.stepz=3"])
+    with pytest.raises(CaseError, match=r"unknown key loading.target_axial_strain \(now loading.target\)"):
+        cases.load(path, ["loading.target_axial_strain=0.01"])
     with pytest.raises(CaseError, match="section.key=value"):
         cases.load(path, ["nx=3"])
+    with pytest.raises(CaseError, match="problem.type is required"):
+        cases.load(write(tmp_path, ""), ["problem.nx=4"])
+    assert cases.load(write(tmp_path, ""), ["problem.type=biaxial", "material.type=linear_elastic"]).problem.nx == 8
 
 
 def test_toml_writer_round_trips():

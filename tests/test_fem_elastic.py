@@ -4,15 +4,23 @@ import math
 import numpy as np
 import pytest
 
-from multiscale import fem, solver
-from multiscale.material import LinearElastic, isotropic_tangent
+from multiscale import cases, fem, problems, run, solver
+from multiscale.material import LinearElastic, Material, isotropic_tangent
 
 W, H, P0, E, NU = 0.05, 0.1, 1e5, 1e8, 0.3
 SETTINGS = solver.NewtonSettings(residual_rtol=1e-10, displacement_rtol=1e-10, max_iterations=8)
 
 
+def biaxial(nx=2, ny=4, platens="smooth", pressure=P0):
+    """(problem, model) of the W x H biaxial problem on an nx x ny mesh."""
+    case = cases.from_dict({"problem": {"type": "biaxial", "width": W, "height": H, "nx": nx, "ny": ny,
+                                        "platens": platens, "confining_pressure": pressure},
+                            "material": {"type": "linear_elastic"}})
+    return run.build_problem(case)
+
+
 def model(nx=2, ny=4, platens="smooth", pressure=P0):
-    return fem.Model(fem.create_rectangle(W, H, nx, ny), platens, pressure)
+    return biaxial(nx, ny, platens, pressure)[1]
 
 
 def elastic(m):
@@ -28,10 +36,10 @@ def plane_strain_increment(axial):
 
 
 def test_one_step_is_the_plane_strain_solution():
-    m = model()
+    problem, m = biaxial()
     mat = elastic(m)
     h = 1e-3
-    state = solver.run(m, mat, SETTINGS, h, n_steps=1)
+    state = solver.run(problem, m, mat, SETTINGS, h, n_steps=1)
     exx, eyy, dsyy = plane_strain_increment(h)
     s = mat.stress
     np.testing.assert_allclose(s[:, 0], -P0, rtol=1e-8)
@@ -51,10 +59,10 @@ def test_one_step_is_the_plane_strain_solution():
 def test_steps_accumulate_exactly_in_the_updated_configuration():
     # Each step is small-strain on the mesh of the previous step, so the strain increment
     # of step k is -h H0 / H_(k-1): the homogeneous state stays exact step by step.
-    m = model()
+    problem, m = biaxial()
     mat = elastic(m)
     h, n = 2e-3, 4
-    state = solver.run(m, mat, SETTINGS, h, n_steps=n)
+    state = solver.run(problem, m, mat, SETTINGS, h, n_steps=n)
     height, width, syy = H, W, -P0
     for _ in range(n):
         exx, eyy, dsyy = plane_strain_increment(h * H / height)
@@ -66,10 +74,10 @@ def test_steps_accumulate_exactly_in_the_updated_configuration():
     assert np.ptp(x[:, 1]) == pytest.approx(height, rel=1e-10)
     assert np.ptp(x[:, 0]) == pytest.approx(width, rel=1e-8)
     assert state.records[-1]["platen_stress"] == pytest.approx(syy, rel=1e-8)
-    assert state.axial_strain == pytest.approx(n * h)
+    assert state.load == pytest.approx(n * h)
 
 
-class CubicMaterial:
+class CubicMaterial(Material):
     """s = s0 + A e + b (e.e) e with a non-symmetric A: a consistent but non-trivial tangent."""
 
     def __init__(self, n, seed=0):
@@ -85,6 +93,18 @@ class CubicMaterial:
         D = (self.A[None] + self.b * np.sum(de * de, axis=1)[:, None, None] * np.eye(3)
              + 2 * self.b * de[:, :, None] * de[:, None, :])
         return s, D
+
+    def commit(self):
+        raise NotImplementedError("only evaluated here")
+
+    def rollback(self):
+        pass
+
+    def save_state(self, directory):
+        raise NotImplementedError
+
+    def load_state(self, directory):
+        raise NotImplementedError
 
 
 def residual_at(m, mat, u):
@@ -117,7 +137,7 @@ def test_jacobian_matches_finite_differences():
 
 def test_gauss_point_order_and_coordinates():
     nx, ny = 3, 2
-    m = fem.Model(fem.create_rectangle(W, H, nx, ny), "rough", 0.0)
+    m = model(nx, ny, "rough", 0.0)
     # The quadrature dofmap is cell-major, point-minor, so numpy writes go straight in.
     np.testing.assert_array_equal(m.qdofs, np.arange(m.n_points))
     xg = m.gauss_coordinates()
@@ -163,17 +183,21 @@ def test_mesh_update_moves_vertices_by_the_serendipity_field():
 
 def test_platen_stress_rough_equals_mean_vertical_stress_for_uniform_stress():
     # A uniform stress field must give exactly sigma_yy back from the top-dof reaction.
-    m = model(platens="rough", pressure=0.0)
+    problem, m = biaxial(platens="rough", pressure=0.0)
     stress = np.tile([-3e5, -7e5, 2e4], (m.n_points, 1))
     m.set_gauss(stress, np.zeros((m.n_points, 3, 3)))
-    assert m.platen_stress() == pytest.approx(-7e5, rel=1e-12)
-    assert m.lateral_stress(stress) == pytest.approx(-3e5, rel=1e-12)
+    rec = problem.record(m, stress, 0.0)
+    assert rec["platen_stress"] == pytest.approx(-7e5, rel=1e-12)
+    assert rec["lateral_stress"] == pytest.approx(-3e5, rel=1e-12)
+    assert m.reaction("top", 1) == pytest.approx(-7e5 * W, rel=1e-12)
+    assert m.boundary_length("top") == pytest.approx(W, rel=1e-12)
+    np.testing.assert_allclose(m.mean_stress(stress), [-3e5, -7e5, 2e4], rtol=1e-12)
 
 
 def test_rough_platens_give_a_symmetric_solution():
-    m = model(nx=4, ny=4, platens="rough")
+    problem, m = biaxial(nx=4, ny=4, platens="rough")
     mat = elastic(m)
-    solver.run(m, mat, SETTINGS, 2e-3, n_steps=2)
+    solver.run(problem, m, mat, SETTINGS, 2e-3, n_steps=2)
     x0, disp = m.x0, m.coordinates() - m.x0
     mirror = np.array([np.flatnonzero(np.isclose(x0[:, 0], W - a) & np.isclose(x0[:, 1], b))[0] for a, b in x0])
     scale = np.abs(disp).max()
@@ -191,7 +215,11 @@ def test_rough_platens_give_a_symmetric_solution():
 
 
 def test_smooth_platens_need_a_bottom_centre_node():
-    with pytest.raises(ValueError, match="bottom centre"):
+    # the case check refuses an odd nx first; the problem itself refuses a mesh without the node
+    problem = problems.build(cases.Biaxial(width=W, height=H, nx=3, ny=2, platens="smooth"))
+    with pytest.raises(ValueError, match="smooth platens need a mesh node at the bottom centre"):
+        problem.conditions(problem.mesh())
+    with pytest.raises(cases.CaseError, match="problem.nx must be even with smooth platens"):
         model(nx=3, ny=2)
 
 
@@ -204,3 +232,31 @@ def test_mandel_factors_in_strain_and_internal_work():
     m.set_gauss(np.tile([0.0, 0.0, np.sqrt(2) * tau], (m.n_points, 1)), np.zeros((m.n_points, 3, 3)))
     work = np.dot(m.assemble_residual(m.internal_form).array, m.du.x.array)
     assert work == pytest.approx(tau * gamma * W * H, rel=1e-12)  # sigma : eps = 2 sxy exy
+
+
+RECTANGLE_GEO = """
+Point(1) = {{0, 0, 0}}; Point(2) = {{{w}, 0, 0}}; Point(3) = {{{w}, {h}, 0}}; Point(4) = {{0, {h}, 0}};
+Line(1) = {{1, 2}}; Line(2) = {{2, 3}}; Line(3) = {{3, 4}}; Line(4) = {{4, 1}};
+Curve Loop(1) = {{1, 2, 3, 4}}; Plane Surface(1) = {{1}};
+Transfinite Curve {{1, 3}} = {nodes}; Transfinite Curve {{2, 4}} = 3; Transfinite Surface {{1}}; Recombine Surface {{1}};
+Physical Curve("bottom") = {{1}}; Physical Curve("top") = {{3}}; Physical Curve("lateral") = {{2, 4}};
+Physical Surface("body") = {{1}};
+"""
+
+
+def test_a_mesh_file_without_a_bottom_centre_node_is_a_case_error(tmp_path):
+    """problem.mesh_file skips the nx check: the problem's own refusal reaches the user as a CaseError."""
+    paths = {}
+    for nodes in (4, 5):  # 3 or 4 elements across
+        geo = tmp_path / f"rect{nodes}.geo"
+        geo.write_text(RECTANGLE_GEO.format(w=W, h=H, nodes=nodes))
+        paths[nodes] = str(fem.make_msh(geo, tmp_path / f"rect{nodes}.msh"))
+
+    def case(nodes, platens):
+        return cases.from_dict({"problem": {"type": "biaxial", "mesh_file": paths[nodes], "platens": platens},
+                                "material": {"type": "linear_elastic"}})
+    with pytest.raises(cases.CaseError, match="^problem: smooth platens need a mesh node at the bottom centre"):
+        run.build_problem(case(4, "smooth"))
+    for nodes, platens in ((4, "rough"), (5, "smooth")):
+        problem, m = run.build_problem(case(nodes, platens))
+        assert m.n_points == 4 * (nodes - 1) * 2 and m.boundary_length("top") == pytest.approx(W, rel=1e-12)

@@ -11,17 +11,17 @@ import pytest
 from conftest import ROOT
 
 TINY = """
-[geometry]
+[problem]
+type = "biaxial"
 width = 0.05
 height = 0.1
 nx = 2
 ny = 1
-[boundary]
 platens = "smooth"
 confining_pressure = 1e5
 [loading]
-axial_strain_increment = 1e-3
-target_axial_strain = {target}
+increment = 1e-3
+target = {target}
 [material]
 type = "rve"
 packing = "{packing}"

@@ -28,10 +28,11 @@ def test_seed_reproduces_and_other_seeds_differ(tmp_path, rve60):
 
 
 @pytest.mark.parametrize("args, message", [
-    (["--radius-min", "0.007", "--radius-max", "0.003"], "radius_min"),
-    (["--pressure", "-100"], "pressure must be in"),
-    (["--particles", "0"], "particles must be in"),
-    (["--friction", "2"], "friction must be in"),
+    (["--radius-min", "0.007", "--radius-max", "0.003"], "rve.radius_min (0.007) must be < rve.radius_max (0.003)"),
+    (["--pressure", "-100"], "rve.pressure must be > 0, got -100"),
+    (["--particles", "0"], "rve.particles must be an integer >= 2 and <= 100000, got 0"),
+    (["--particles", "1"], "rve.particles must be an integer >= 2 and <= 100000, got 1"),
+    (["--friction", "2"], "rve.friction must be <= 1.5708, got 2"),
 ])
 def test_bad_parameters_are_named(tmp_path, args, message):
     r = subprocess.run([sys.executable, "-m", "yade_scripts.prepare_rve", "--out", str(tmp_path / "x.yade.bin")] + args,
@@ -46,4 +47,4 @@ def test_config_file_unknown_key(tmp_path):
     cfg.write_text("[rve]\nparticles = 50\nradius = 3\n")
     r = subprocess.run([sys.executable, "-m", "yade_scripts.prepare_rve", "--config", str(cfg), "--out",
                         str(tmp_path / "x.yade.bin")], cwd=ROOT, capture_output=True, text=True)
-    assert r.returncode == 2 and "unknown RVE parameter(s) ['radius']" in r.stderr
+    assert r.returncode == 2 and "unknown key rve.radius" in r.stderr

@@ -67,7 +67,7 @@ def test_affine_probe_matches_eq1(rve100):
 
 
 def test_mandel_conversion_round_trip():
-    from multiscale.material import mandel_to_tensor, tensor_to_mandel
+    from multiscale.tensors import mandel_to_tensor, tensor_to_mandel
     v = np.array([[1.0, -2.0, 3.0]])
     np.testing.assert_allclose(tensor_to_mandel(mandel_to_tensor(v)), v)
     m = dem.mandel_to_matrix3(v[0])

@@ -7,9 +7,10 @@ import h5py
 import numpy as np
 import pytest
 
-from multiscale import cases, solver
-from multiscale.__main__ import build_model, main, run_case
-from multiscale.material import LinearElastic
+from multiscale import cases, checkpoint, solver, tensors
+from multiscale.__main__ import main
+from multiscale.material import LinearElastic, Material
+from multiscale.run import build_model, build_problem, run_case
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 TINY = os.path.join(ROOT, "cases", "tiny_elastic.toml")
@@ -24,7 +25,29 @@ def platen_rows(run_dir):
         return list(csv.DictReader(fh))
 
 
-class NanFirst:
+class Delegating(Material):
+    """A Material whose state is that of the LinearElastic ``inner`` it delegates to."""
+
+    def evaluate(self, de):
+        return self.inner.evaluate(de)
+
+    def commit(self):
+        self.inner.commit()
+
+    def rollback(self):
+        self.inner.rollback()
+
+    def save_state(self, directory):
+        self.inner.save_state(directory)
+
+    def load_state(self, directory):
+        self.inner.load_state(directory)
+
+    def __getattr__(self, name):
+        return getattr(self.inner, name)
+
+
+class NanFirst(Delegating):
     """LinearElastic that returns NaN stresses for its first ``bad`` evaluations (or, with
     after=k, for every evaluation after the first k): a step that cannot converge."""
 
@@ -41,9 +64,6 @@ class NanFirst:
             s = np.full_like(s, np.nan)
         return s, D
 
-    def __getattr__(self, name):
-        return getattr(self.inner, name)
-
 
 def test_resume_equals_an_uninterrupted_run(tmp_path):
     case = tiny("loading.target=0.005", "output.checkpoint_every=2")
@@ -54,7 +74,7 @@ def test_resume_equals_an_uninterrupted_run(tmp_path):
              part, console=False)
     shutil.rmtree(os.path.join(part, "checkpoint", "step_000003"))
     os.makedirs(os.path.join(part, "checkpoint", ".tmp_step_000004"))  # a half-written checkpoint
-    assert solver.latest_checkpoint(os.path.join(part, "checkpoint")).endswith("step_000002")
+    assert checkpoint.latest_checkpoint(os.path.join(part, "checkpoint")).endswith("step_000002")
     state = run_case(case, part, resume=True, console=False)
     assert state.step == 5 and len(state.records) == 5
     a, b = platen_rows(full), platen_rows(part)
@@ -78,6 +98,7 @@ def test_nan_triggers_cutbacks_shown_in_log_and_csv_then_regrowth(tmp_path):
     out = str(tmp_path / "run")
     run_case(case, out, material=mat, console=False)
     rows = platen_rows(out)
+    assert tuple(rows[0]) == solver.record_fields(build_problem(case)[0])
     assert [int(r["cutbacks"]) for r in rows][:2] == [2, 0]
     inc = np.diff([0.0] + [float(r["axial_strain"]) for r in rows])
     # cut twice to 1/4, kept for the next step, then doubled back to nominal and never beyond
@@ -106,13 +127,13 @@ def test_convergence_error_when_cutbacks_run_out_leaves_files_intact(tmp_path):
     with h5py.File(os.path.join(out, "gauss.h5")) as h5:
         assert sorted(h5) == ["step_000001", "step_000002"]
         assert np.all(np.isfinite(h5["step_000002"]["stress"][()]))
-    assert solver.latest_checkpoint(os.path.join(out, "checkpoint")).endswith("step_000002")
+    assert checkpoint.latest_checkpoint(os.path.join(out, "checkpoint")).endswith("step_000002")
     with open(os.path.join(out, "run.log")) as fh:
         assert fh.read().count("cutting the increment") == 2
     # the mesh was not moved by the failed attempts: the checkpoint is the state after two full steps
-    with np.load(os.path.join(solver.latest_checkpoint(os.path.join(out, "checkpoint")), "fem.npz")) as z:
+    with np.load(os.path.join(checkpoint.latest_checkpoint(os.path.join(out, "checkpoint")), "fem.npz")) as z:
         assert np.ptp(z["coordinates"][:, 1]) == pytest.approx(0.1 * (1 - 2e-3), rel=1e-12)
-        assert float(z["axial_strain"]) == pytest.approx(2e-3)
+        assert float(z["load"]) == pytest.approx(2e-3)
 
 
 class FailsFirst(NanFirst):
@@ -132,14 +153,14 @@ class FailsFirst(NanFirst):
 def test_a_trial_error_is_cut_back_and_a_material_error_stops_at_once():
     from multiscale.material import MaterialError, TrialError
     case = tiny("loading.target=0.002")
-    model = build_model(case)
-    state = solver.run(model, FailsFirst(model.n_points, 1e5, TrialError("an RVE came apart")), case.newton,
-                       1e-3, target_strain=0.002)
-    assert [r["cutbacks"] for r in state.records][0] == 1 and state.axial_strain == pytest.approx(0.002)
-    model = build_model(case)
+    problem, model = build_problem(case)
+    state = solver.run(problem, model, FailsFirst(model.n_points, 1e5, TrialError("an RVE came apart")),
+                       case.newton, 1e-3, target=0.002)
+    assert [r["cutbacks"] for r in state.records][0] == 1 and state.load == pytest.approx(0.002)
+    problem, model = build_problem(case)
     with pytest.raises(solver.ConvergenceError, match="would not help.*too fast"):
-        solver.run(model, FailsFirst(model.n_points, 1e5, MaterialError("too fast")), case.newton, 1e-3,
-                   target_strain=0.002)
+        solver.run(problem, model, FailsFirst(model.n_points, 1e5, MaterialError("too fast")), case.newton, 1e-3,
+                   target=0.002)
 
 
 def test_cli_exit_1_on_non_convergence(tmp_path, capsys):
@@ -163,9 +184,9 @@ def test_cli_run_and_resume_with_longer_target(tmp_path):
 def test_shear_strain_measure():
     # pure shear exy = g/2 in Mandel: sqrt(2 dev:dev) = sqrt(2 * 2 (g/2)^2) = g
     g = 0.01
-    assert solver.shear_strain(np.array([[0.0, 0.0, np.sqrt(2) * g / 2]]))[0] == pytest.approx(g)
-    assert solver.shear_strain(np.array([[0.01, 0.01, 0.0]]))[0] == pytest.approx(0.0)
-    assert solver.shear_strain(np.array([[g, -g, 0.0]]))[0] == pytest.approx(2 * g)
+    assert tensors.shear_strain(np.array([[0.0, 0.0, np.sqrt(2) * g / 2]]))[0] == pytest.approx(g)
+    assert tensors.shear_strain(np.array([[0.01, 0.01, 0.0]]))[0] == pytest.approx(0.0)
+    assert tensors.shear_strain(np.array([[g, -g, 0.0]]))[0] == pytest.approx(2 * g)
 
 
 class WithMicro(NanFirst):
@@ -182,6 +203,7 @@ def test_micro_state_goes_to_gauss_h5_and_xdmf(tmp_path):
     with h5py.File(os.path.join(out, "gauss.h5")) as h5:
         g = h5["step_000002"]
         assert g.attrs["axial_strain"] == pytest.approx(0.002)
+        assert g.attrs["load"] == pytest.approx(0.002) and g.attrs["load_name"] == "axial_strain"
         np.testing.assert_allclose(g["void_ratio"][()], np.linspace(0.2, 0.3, model.n_points))
         assert g["fabric"].shape == (model.n_points, 3) and g["coordinates"].shape == (model.n_points, 2)
     with open(os.path.join(out, "fields.xdmf")) as fh:
@@ -191,7 +213,7 @@ def test_micro_state_goes_to_gauss_h5_and_xdmf(tmp_path):
     assert xml.count('<Attribute Name="displacement"') == 1  # fields_every=2: written at step 2 only
 
 
-class StiffTangent:
+class StiffTangent(Delegating):
     """Linear elastic (E = 1e8, nu = 0.3) whose reported tangent is stiffer and less
     compressible (2E, nu = 0.1), as the RVE's elastic Kruyt-Rothenburg tangent overestimates
     a yielding packing: Newton then converges only linearly."""
@@ -206,19 +228,15 @@ class StiffTangent:
         s, _ = self.inner.evaluate(de)
         return s, np.tile(self.D, (len(de), 1, 1))
 
-    def __getattr__(self, name):
-        return getattr(self.inner, name)
-
 
 def test_aitken_and_anderson_cut_iterations_for_a_too_stiff_tangent():
-    from multiscale.__main__ import build_model
     iterations = {}
     for acc in ("none", "aitken", "anderson"):
         case = tiny("loading.target=0.002", f"newton.acceleration={acc}",
                     "newton.residual_rtol=1e-8", "newton.displacement_rtol=1e-8", "newton.max_iterations=60")
-        model = build_model(case)
+        problem, model = build_problem(case)
         mat = StiffTangent(model.n_points, case.problem.confining_pressure)
-        state = solver.run(model, mat, case.newton, 1e-3, target_strain=0.002)
+        state = solver.run(problem, model, mat, case.newton, 1e-3, target=0.002)
         iterations[acc] = [r["newton_iterations"] for r in state.records]
         assert state.step == 2
     assert max(iterations["aitken"]) < 0.5 * min(iterations["none"]), iterations
@@ -228,16 +246,15 @@ def test_aitken_and_anderson_cut_iterations_for_a_too_stiff_tangent():
 def test_displacement_criterion_accepts_a_still_iterate_under_the_cap_only():
     """criterion = "displacement" takes a step once the correction is small, whatever residual
     is left under residual_cap; "residual" also asks for residual_rtol (1e-12, out of reach)."""
-    from multiscale.__main__ import build_model
     base = ("loading.target=0.002", "newton.acceleration=none", "newton.residual_rtol=1e-12",
             "newton.displacement_rtol=1e-2", "newton.max_iterations=10", "newton.max_cutbacks=0")
     results = {}
     for crit, cap in (("residual", 0.5), ("displacement", 0.5), ("displacement", 1e-9)):
         case = tiny(*base, f"newton.criterion={crit}", f"newton.residual_cap={cap}")
-        model = build_model(case)
+        problem, model = build_problem(case)
         try:
-            results[crit, cap] = solver.run(model, StiffTangent(model.n_points, 1e5), case.newton, 1e-3,
-                                            target_strain=0.002).records
+            results[crit, cap] = solver.run(problem, model, StiffTangent(model.n_points, 1e5), case.newton, 1e-3,
+                                            target=0.002).records
         except solver.ConvergenceError:
             results[crit, cap] = None
     assert results["residual", 0.5] is None and results["displacement", 1e-9] is None
@@ -247,24 +264,23 @@ def test_displacement_criterion_accepts_a_still_iterate_under_the_cap_only():
 
 
 def test_carried_imbalance_is_opt_in_flagged_and_capped(tmp_path):
-    from multiscale.__main__ import build_model
     base = ("loading.target=0.002", "newton.acceleration=none", "newton.residual_rtol=1e-9",
             "newton.displacement_rtol=1e-9", "newton.max_iterations=3", "newton.max_cutbacks=0")
     strict = tiny(*base)
-    model = build_model(strict)
+    problem, model = build_problem(strict)
     with pytest.raises(solver.ConvergenceError):
-        solver.run(model, StiffTangent(model.n_points, 1e5), strict.newton, 1e-3, target_strain=0.002)
+        solver.run(problem, model, StiffTangent(model.n_points, 1e5), strict.newton, 1e-3, target=0.002)
     carry = tiny(*base, "newton.carry_imbalance=true", "newton.residual_cap=0.5")
-    model = build_model(carry)
-    state = solver.run(model, StiffTangent(model.n_points, 1e5), carry.newton, 1e-3, target_strain=0.002)
+    problem, model = build_problem(carry)
+    state = solver.run(problem, model, StiffTangent(model.n_points, 1e5), carry.newton, 1e-3, target=0.002)
     assert [r["carried"] for r in state.records] == [1, 1]
     assert all(1e-9 < r["residual"] < 0.5 for r in state.records)
     early = tiny(*base[:-2], "newton.max_iterations=10", "newton.max_cutbacks=0", "newton.carry_imbalance=true",
                  "newton.carry_after=2", "newton.residual_cap=0.5")
-    model = build_model(early)
-    state = solver.run(model, StiffTangent(model.n_points, 1e5), early.newton, 1e-3, target_strain=0.002)
+    problem, model = build_problem(early)
+    state = solver.run(problem, model, StiffTangent(model.n_points, 1e5), early.newton, 1e-3, target=0.002)
     assert [(r["newton_iterations"], r["carried"]) for r in state.records] == [(2, 1), (2, 1)]
     tight = tiny(*base, "newton.carry_imbalance=true", "newton.residual_cap=1e-9")
-    model = build_model(tight)
+    problem, model = build_problem(tight)
     with pytest.raises(solver.ConvergenceError):  # above the cap nothing is carried
-        solver.run(model, StiffTangent(model.n_points, 1e5), tight.newton, 1e-3, target_strain=0.002)
+        solver.run(problem, model, StiffTangent(model.n_points, 1e5), tight.newton, 1e-3, target=0.002)

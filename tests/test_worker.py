@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from conftest import ROOT, alive_groups
-from multiscale import protocol
+from multiscale import cases, protocol
 from multiscale.pool import RvePool, WorkerError
 
 STEP = np.array([0.0, -1e-3, 0.0])
@@ -54,6 +54,11 @@ def test_bad_requests_get_clear_errors_and_garbage_ends_the_worker(rve60):
             ({"op": "trial", "id": 4}, {"dstrain": np.full((2, 3), np.nan)}, "NaN"),
             ({"op": "commit", "id": 5}, None, "no trial to commit"),
             ({"op": "load", "id": 6, "paths": ["/nonexistent.yade.bin"]}, None, "does not exist"),
+            # stepping values are checked by the case schema and named as its keys
+            ({"op": "load", "id": 8, "paths": [rve60, rve60], "dem_steps_per_strain": -1.0}, None,
+             r"material\.dem_steps_per_strain must be > 0"),
+            ({"op": "load", "id": 9, "paths": [rve60, rve60], "probe_strain": 0.1}, None,
+             r"material\.probe_strain must be <= 0\.05"),
         ]:
             chan.send(head, arrays)
             h, _ = chan.recv()
@@ -117,8 +122,12 @@ def test_unchanged_rves_are_skipped_and_their_change_adds_up(rve60):
         pool.evaluate(de)
         direct, _ = pool.evaluate(de + np.array([small + large, large, 0 * small]))
     np.testing.assert_array_equal(s3[0], direct[0])
-    with pytest.raises(ValueError, match="skip_below"):
+    with pytest.raises(cases.CaseError, match="material.skip_strain_change must be 0 unless material.trial_mode"):
         RvePool(rve60, 1, workers=1, trial_mode="rollback", skip_below=1e-5)
+    with pytest.raises(cases.CaseError, match=r"material\.probe_strain must be <= 0\.05"):
+        RvePool(rve60, 1, workers=1, tangent="perturbation", probe_strain=0.1)
+    with pytest.raises(cases.CaseError, match="material.trial_mode must be one of"):
+        RvePool(rve60, 1, workers=1, trial_mode="forward")
 
 
 def test_initial_tangent_is_kept_and_a_torn_rve_is_a_trial_error(rve60):
@@ -252,12 +261,14 @@ def test_sigterm_stops_a_run_and_its_workers(tmp_path, rve60):
     """Batch schedulers send SIGTERM: the CLI unwinds, the pool stops its workers, files stay whole."""
     case = tmp_path / "c.toml"
     case.write_text(f"""
-[geometry]
+[problem]
+type = "biaxial"
 nx = 2
 ny = 1
 [loading]
-target_axial_strain = 0.5
+target = 0.5
 [material]
+type = "rve"
 packing = "{rve60}"
 workers = 2
 trial_mode = "continue"

@@ -174,24 +174,29 @@ class Worker:
             tangent[:, :, c] = (msg[1]["stress"] - base) / (sign[:, c:c + 1] * self.probe)
         return tangent, steps
 
-    def _compute_trial(self, de, previous=None, direction=None):
+    def _compute_trial(self, de, previous=None, direction=None, active=None):
         """Apply de[j] to every RVE j; with ``previous`` (the last trial's output), an RVE
         whose de[j] is within skip_below of zero is not stepped and keeps its previous answer.
+        An RVE outside ``active`` (default all) is not stepped and answers NaN: the driver
+        answers for it with a cheap model (material.surrogate_ratio).
         ``direction`` (the trial's whole increment, default de) signs the tangent probes.
         Returns (head, out, stepped) with stepped the mask of RVEs that were run."""
         direction = de if direction is None else direction
         m = len(self.scenes)
         out = {"stress": np.empty((m, 3)), "tangent": np.empty((m, 3, 3)), "dem_steps": np.empty(m, dtype=np.int64),
                "unbalanced": np.empty(m), "contacts": np.empty(m, dtype=np.int64)}
-        stepped = np.ones(m, dtype=bool)
+        stepped = np.ones(m, dtype=bool) if active is None else active.copy()
         if previous is not None and self.skip_below > 0:
-            stepped = np.max(np.abs(de), axis=1) > self.skip_below
+            stepped &= np.max(np.abs(de), axis=1) > self.skip_below
         t0 = time.perf_counter()
         dem_time = 0.0
         for j, idx in enumerate(self.scenes):
             if not stepped[j]:
-                for k in ("stress", "tangent", "unbalanced", "contacts"):
-                    out[k][j] = previous[k][j]
+                if active is not None and not active[j]:
+                    out["stress"][j], out["tangent"][j], out["unbalanced"][j], out["contacts"][j] = np.nan, np.nan, 0, -1
+                else:
+                    for k in ("stress", "tangent", "unbalanced", "contacts"):
+                        out[k][j] = previous[k][j]
                 out["dem_steps"][j] = 0
                 continue
             O.switchToScene(idx)
@@ -257,12 +262,12 @@ class Worker:
             os.close(res)
             os.waitpid(pid, 0)
 
-    def _child_loop(self, de, cmd_r, res_w):
+    def _child_loop(self, de, active, cmd_r, res_w):
         """Body of a trial child: compute, report, then wait for commit, another trial or the end."""
         applied, out = np.zeros_like(de), None
         while True:
             try:
-                head, out, stepped = self._compute_trial(de - applied, out, direction=de)
+                head, out, stepped = self._compute_trial(de - applied, out, direction=de, active=active)
                 # a skipped RVE's change is not applied: it adds up until it is worth a run
                 applied[stepped] = de[stepped]
             except Exception as exc:  # reported to the driver by the parent
@@ -272,7 +277,7 @@ class Worker:
             if msg is None or msg[0].get("cmd") not in ("commit", "continue"):
                 os._exit(0)
             if msg[0]["cmd"] == "continue":
-                de = msg[1]["dstrain"]
+                de, active = msg[1]["dstrain"], msg[1].get("active")
                 continue
             os.close(cmd_r)
             os.close(res_w)
@@ -287,9 +292,15 @@ class Worker:
         (cheaper, path-dependent); otherwise a fresh child forks from the committed state.
         The stepping parameters are those the load request set."""
         de = self._check_strain(arrays)
+        active = arrays.get("active")  # bools travel as uint8
+        if active is not None:
+            if active.shape != (len(self.scenes),) or active.dtype != np.uint8 or active.max(initial=0) > 1:
+                raise RequestError(f"trial: 'active' must be a bool array of shape ({len(self.scenes)},)")
+            active = active.astype(bool)
         t0 = time.perf_counter()
         if h.get("continue") and self.child is not None:
-            _send_pipe(self.child[1], {"cmd": "continue"}, {"dstrain": de})
+            _send_pipe(self.child[1], {"cmd": "continue"}, {"dstrain": de} if active is None
+                       else {"dstrain": de, "active": active})
             t1 = t2 = time.perf_counter()
         else:
             self._discard_child()
@@ -300,7 +311,7 @@ class Worker:
             if pid == 0:
                 os.close(res_r)
                 os.close(cmd_w)
-                self._child_loop(de, cmd_r, res_w)
+                self._child_loop(de, active, cmd_r, res_w)
             t2 = time.perf_counter()
             os.close(res_w)
             os.close(cmd_r)

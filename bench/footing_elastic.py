@@ -1,0 +1,189 @@
+"""Elastic check of the strip footing (cases/footing_elastic.toml).
+
+Our solver (multiscale.run.run_case on meshes/footing.msh, P2 triangles, with the surcharge
+q as initial stress) against an independent plain-dolfinx reference on a fine structured
+mesh of the same half layer (x in [0, 3], y in [-2, 0], footing x in [0, 0.5], B = 1):
+plane-strain linear elasticity, zero initial stress, the net load only.
+
+- flexible: net pressure 0.5 q = 5e4 Pa on the footing; compared: settlement of its centre.
+- rigid (rough): settlement 0.001 B, u_x = 0 under it; compared: net bearing pressure
+  (ours: bearing_pressure - q; reference: the reaction of the footing dofs / B).
+
+The reference is solved at two resolutions to show it is converged.
+Writes docs/footing/elastic.json; our run folders go to runs/footing_elastic/.
+
+    .venv/bin/python -m bench.footing_elastic
+"""
+import json
+import os
+import time
+
+import numpy as np
+
+from multiscale import fem  # first: it initialises petsc4py
+
+import ufl  # noqa: E402
+from dolfinx import fem as dfem  # noqa: E402
+from dolfinx import mesh as dmesh  # noqa: E402
+from dolfinx.fem.petsc import LinearProblem  # noqa: E402
+from mpi4py import MPI  # noqa: E402
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+CASE = os.path.join(ROOT, "cases", "footing_elastic.toml")
+MESH = os.path.join(ROOT, "meshes", "footing.msh")
+RIGID = ["problem.control=displacement", "loading.increment=0.001", "loading.target=0.001"]
+
+# The problem, as in the case file and meshes/footing.geo
+YOUNG, POISSON = 1e8, 0.3
+SURCHARGE = 1e5
+NET_PRESSURE = 0.5 * SURCHARGE  # flexible: net footing pressure
+SETTLEMENT = 0.001              # rigid: settlement (0.001 x B)
+WIDTH, HALF_LAYER, DEPTH = 1.0, 3.0, 2.0
+FINE, COARSE = (240, 160), (120, 80)  # reference cells in x, y (x = B/2 is a node line)
+
+
+# ---------------------------------------------------------------- ours
+
+def ours(control, out_dir, mesh=MESH):
+    """Our value: centre settlement (flexible) or net bearing pressure (rigid), on the gmsh
+    mesh file ``mesh`` (made from meshes/footing.geo when missing)."""
+    from multiscale import cases
+    from multiscale.plots import read_csv
+    from multiscale.run import run_case
+    if not os.path.isfile(mesh):
+        fem.make_msh(os.path.join(ROOT, "meshes", "footing.geo"), mesh)
+    overrides = [f"problem.mesh_file={os.path.abspath(mesh)}"] + (RIGID if control == "rigid" else [])
+    run_case(cases.load(CASE, overrides), out_dir, console=False)
+    rec = read_csv(os.path.join(out_dir, "footing.csv"))
+    if control == "rigid":
+        return float(rec["bearing_pressure"][-1]) - SURCHARGE  # minus the initial surcharge stress
+    return float(rec["settlement"][-1])
+
+
+# ---------------------------------------------------------------- the reference
+
+def sigma(u):
+    """Plane-strain isotropic linear elastic stress."""
+    lam = YOUNG * POISSON / ((1 + POISSON) * (1 - 2 * POISSON))
+    mu = YOUNG / (2 * (1 + POISSON))
+    eps = ufl.sym(ufl.grad(u))
+    return lam * ufl.tr(eps) * ufl.Identity(2) + 2 * mu * eps
+
+
+def half_layer(nx, ny):
+    """Structured triangle mesh of the half layer and its tagged boundary facets."""
+    msh = dmesh.create_rectangle(MPI.COMM_WORLD, [np.array([0.0, -DEPTH]), np.array([HALF_LAYER, 0.0])],
+                                 [nx, ny], cell_type=dmesh.CellType.triangle)
+    tol = 1e-9
+    where = {  # tag: points -> on that boundary (a facet is taken when all its vertices are)
+        1: lambda x: (np.abs(x[1]) < tol) & (x[0] < WIDTH / 2 + tol),  # footing
+        2: lambda x: np.abs(x[0]) < tol,                          # symmetry
+        3: lambda x: np.abs(x[0] - HALF_LAYER) < tol,             # side
+        4: lambda x: np.abs(x[1] + DEPTH) < tol,                  # base
+    }
+    fdim = msh.topology.dim - 1
+    msh.topology.create_connectivity(fdim, msh.topology.dim)
+    facets, tags = [], []
+    for tag, mark in where.items():
+        f = dmesh.locate_entities_boundary(msh, fdim, mark)
+        facets.append(f)
+        tags.append(np.full(len(f), tag, dtype=np.int32))
+    facets, tags = np.concatenate(facets), np.concatenate(tags)
+    assert len(np.unique(facets)) == len(facets), "a facet on two boundaries"
+    order = np.argsort(facets)
+    return msh, dmesh.meshtags(msh, fdim, facets[order].astype(np.int32), tags[order])
+
+
+def reference(nx, ny, control):
+    """Reference value on an nx x ny mesh: centre settlement (flexible, m) or net bearing
+    pressure (rigid, Pa), both positive downward."""
+    msh, tags = half_layer(nx, ny)
+    V = fem._lagrange_space(msh, 2, shape=(2,))
+    fdim = msh.topology.dim - 1
+
+    def bc(tag, component, value):
+        dofs = dfem.locate_dofs_topological(V.sub(component), fdim, tags.find(tag))
+        return dfem.dirichletbc(dfem.Constant(msh, value), dofs, V.sub(component)), dofs
+
+    bcs = [bc(2, 0, 0.0)[0], bc(3, 0, 0.0)[0], bc(4, 1, 0.0)[0]]
+    u, v = ufl.TrialFunction(V), ufl.TestFunction(V)
+    a = ufl.inner(sigma(u), ufl.sym(ufl.grad(v))) * ufl.dx
+    ds = ufl.Measure("ds", domain=msh, subdomain_data=tags)
+    if control == "rigid":
+        footing_y = bc(1, 1, -SETTLEMENT)
+        bcs += [footing_y[0], bc(1, 0, 0.0)[0]]  # rough: u_x = 0 under the footing
+        L = ufl.inner(dfem.Constant(msh, (0.0, 0.0)), v) * ufl.dx
+    else:
+        n = ufl.FacetNormal(msh)
+        L = -NET_PRESSURE * ufl.dot(n, v) * ds(1)  # traction -p n on the footing
+    options = {"ksp_type": "preonly", "pc_type": "lu", "pc_factor_mat_solver_type": fem.lu_solver_type()}
+    uh = LinearProblem(a, L, bcs=bcs, petsc_options=options).solve()
+
+    if control == "rigid":
+        # Reaction by virtual work: the residual int sigma(u) : eps(w) dx (no external load
+        # there) for w = e_y at the footing's dofs, 0 elsewhere; the soil pushes up on the
+        # footing, the footing load is its opposite, twice over (half model).
+        w = dfem.Function(V)
+        w.x.array[footing_y[1]] = 1.0
+        half_force = dfem.assemble_scalar(dfem.form(ufl.inner(sigma(uh), ufl.sym(ufl.grad(w))) * ufl.dx))
+        return -2.0 * float(half_force) / WIDTH
+    # Settlement of the centre: -u_y at the vertex (0, 0)
+    msh.topology.create_connectivity(0, msh.topology.dim)
+    centre = dmesh.locate_entities_boundary(msh, 0, lambda x: (np.abs(x[0]) < 1e-9) & (np.abs(x[1]) < 1e-9))
+    dof = dfem.locate_dofs_topological(V.sub(1), 0, centre)
+    return -float(uh.x.array[dof[0]])
+
+
+def dof_count(nx, ny):
+    """P2 vector dofs of the nx x ny reference mesh."""
+    return 2 * (2 * nx + 1) * (2 * ny + 1)
+
+
+# ---------------------------------------------------------------- the bench
+
+def main():
+    result = {"command": ".venv/bin/python -m bench.footing_elastic (from the repository root)",
+              "case": "cases/footing_elastic.toml", "rigid_overrides": RIGID}
+    msh = fem.read_mesh(MESH) if os.path.isfile(MESH) else None
+    runs = os.path.join(ROOT, "runs", "footing_elastic")
+    rows = []
+    for control, what, unit in (("flexible", "centre settlement", "m"), ("rigid", "net bearing pressure", "Pa")):
+        t = time.time()
+        mine = ours(control, os.path.join(runs, control))
+        t_ours = time.time() - t
+        ref = {}
+        for nx, ny in (FINE, COARSE):
+            t = time.time()
+            ref[f"{nx}x{ny}"] = (reference(nx, ny, control), time.time() - t)
+        fine, coarse = ref[f"{FINE[0]}x{FINE[1]}"][0], ref[f"{COARSE[0]}x{COARSE[1]}"][0]
+        # Richardson, first order: the rigid footing's edge singularity makes its force
+        # converge like h (observed: the change halves per halving of h)
+        extrapolated = 2.0 * fine - coarse
+        result[control] = {
+            "quantity": f"{what} ({unit}, positive down)", "ours": mine,
+            "reference_fine": fine, "reference_coarse": coarse, "reference_extrapolated": extrapolated,
+            "relative_difference": (mine - fine) / fine,
+            "relative_difference_vs_extrapolated": (mine - extrapolated) / extrapolated,
+            "reference_coarse_vs_fine": (coarse - fine) / fine,
+            "wall_s": {"ours": round(t_ours, 2), **{k: round(v[1], 2) for k, v in ref.items()}}}
+        rows.append((control, what, mine, fine, coarse, (mine - fine) / fine, (coarse - fine) / fine))
+    if msh is None:
+        msh = fem.read_mesh(MESH)
+    result["meshes"] = {
+        "ours": {"file": "meshes/footing.msh", "cells": msh.mesh.topology.index_map(2).size_local,
+                 "vertices": msh.mesh.topology.index_map(0).size_local, "element": "P2 triangles"},
+        **{f"reference_{k}": {"cells_x_y": [nx, ny], "triangles": 2 * nx * ny, "dofs": dof_count(nx, ny),
+                               "element": "P2 triangles (dolfinx.mesh.create_rectangle)"}
+           for k, (nx, ny) in (("fine", FINE), ("coarse", COARSE))}}
+    os.makedirs(os.path.join(ROOT, "docs", "footing"), exist_ok=True)
+    with open(os.path.join(ROOT, "docs", "footing", "elastic.json"), "w") as fh:
+        json.dump(result, fh, indent=2)
+    print(f"{'case':9s} {'quantity':21s} {'ours':>12s} {'ref fine':>12s} {'ref coarse':>12s} "
+          f"{'ours/fine-1':>12s} {'coarse/fine-1':>13s}")
+    for control, what, mine, fine, coarse, d, dc in rows:
+        print(f"{control:9s} {what:21s} {mine:12.6g} {fine:12.6g} {coarse:12.6g} {d:12.3%} {dc:13.3%}")
+    print("wrote docs/footing/elastic.json")
+
+
+if __name__ == "__main__":
+    main()
