@@ -2,13 +2,17 @@
 # runs a small case; `make test` runs the test suite.
 SHELL := /bin/bash
 PY := .venv/bin/python
-APT_PKGS := yade python3-dolfinx python3-petsc4py python3-mpi4py python3-h5py python3-venv \
+APT_PKGS := yade python3-dolfinx python3-petsc4py python3-mpi4py python3-h5py python3-venv python3-gmsh \
             python3-pip python3-setuptools python3-numpy python3-scipy python3-matplotlib python3-pytest
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 SEED ?= 1
 WORKERS ?= 0
+# make rve-seeds: one packing per seed of the same recipe (heterogeneous RVE fields)
+SEEDS ?= 1 2 3 4 5
+PARTICLES ?= 100
 
-.PHONY: setup test demo rve rve-biaxial bench-rve stability biaxial-smooth biaxial-rough paper figures speed-accuracy test-debian13 clean
+.PHONY: setup test demo rve rve-seeds rve-biaxial bench-rve stability biaxial-smooth biaxial-rough paper figures \
+        speed-accuracy meshes footing footing-elastic footing-fidelity heterogeneous test-debian13 clean
 
 setup: .venv/.installed
 
@@ -31,6 +35,16 @@ rve/rve_%.yade.bin: | setup
 
 rve: rve/rve_400.yade.bin
 
+rve-seeds: | setup
+	for s in $(SEEDS); do [ -f rve/rve_$(PARTICLES)_s$$s.yade.bin ] || \
+	  $(PY) -m yade_scripts.prepare_rve --particles $(PARTICLES) --seed $$s --out rve/rve_$(PARTICLES)_s$$s.yade.bin || exit 1; done
+
+# gmsh meshes: meshes/NAME.geo -> meshes/NAME.msh (physical groups name the boundaries)
+meshes/%.msh: meshes/%.geo | setup
+	$(PY) -m multiscale mesh $< --out $@
+
+meshes: $(patsubst %.geo,%.msh,$(wildcard meshes/*.geo))
+
 rve-biaxial: rve/rve_400.yade.bin
 	$(PY) -m yade_scripts.element_test --packing $< --out runs/rve-biaxial
 
@@ -48,6 +62,24 @@ biaxial-smooth: rve/rve_400.yade.bin
 
 biaxial-rough: rve/rve_400.yade.bin
 	$(call run-or-resume,biaxial-rough,biaxial_rough)
+
+# the strip footing (docs/footing.md): the elastic checks, the run with RVEs (continued if
+# interrupted), then its figures and the comparison with Prandtl
+footing-elastic: meshes/footing.msh
+	$(PY) -m bench.footing_elastic
+
+footing: footing-elastic rve/rve_400.yade.bin rve-biaxial
+	$(call run-or-resume,footing,footing)
+	$(PY) -m multiscale footing-figures runs/footing --element runs/rve-biaxial --out docs/footing
+
+# mixed fidelity on the footing: accuracy against DEM work for a few thresholds
+footing-fidelity: meshes/footing.msh rve/rve_400.yade.bin
+	$(PY) -m bench.footing_fidelity
+
+# heterogeneous RVE fields on the reduced smooth biaxial case
+heterogeneous:
+	$(MAKE) rve-seeds PARTICLES=100
+	$(PY) -m bench.heterogeneous
 
 # Fig. 2, Fig. 3, band analysis and micro-scale pictures from the run folders (no re-run)
 figures: | setup

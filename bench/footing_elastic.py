@@ -2,7 +2,7 @@
 
 Our solver (multiscale.run.run_case on meshes/footing.msh, P2 triangles, with the surcharge
 q as initial stress) against an independent plain-dolfinx reference on a fine structured
-mesh of the same half layer (x in [0, 3], y in [-2, 0], footing x in [0, 0.5], B = 1):
+mesh of the same half layer (its width, depth and footing width read from the gmsh mesh):
 plane-strain linear elasticity, zero initial stress, the net load only.
 
 - flexible: net pressure 0.5 q = 5e4 Pa on the footing; compared: settlement of its centre.
@@ -38,8 +38,7 @@ YOUNG, POISSON = 1e8, 0.3
 SURCHARGE = 1e5
 NET_PRESSURE = 0.5 * SURCHARGE  # flexible: net footing pressure
 SETTLEMENT = 0.001              # rigid: settlement (0.001 x B)
-WIDTH, HALF_LAYER, DEPTH = 1.0, 3.0, 2.0
-FINE, COARSE = (240, 160), (120, 80)  # reference cells in x, y (x = B/2 is a node line)
+FINE, COARSE = 60, 30  # reference cells per footing width (even: x = B/2 is a node line)
 
 
 # ---------------------------------------------------------------- ours
@@ -70,16 +69,31 @@ def sigma(u):
     return lam * ufl.tr(eps) * ufl.Identity(2) + 2 * mu * eps
 
 
-def half_layer(nx, ny):
+def dimensions(mesh=MESH):
+    """(footing width B, half-width, depth) of the layer in the gmsh mesh file (the .geo is the
+    one source of them); the top is y = 0, the symmetry axis x = 0."""
+    m = fem.read_mesh(mesh)
+    x = m.mesh.geometry.x
+    return 2.0 * float(fem.boundary_points(m, "footing")[:, 0].max()), float(x[:, 0].max()), -float(x[:, 1].min())
+
+
+def cells(per_width, dims):
+    """(nx, ny) of a reference mesh with per_width cells per footing width."""
+    width, half, depth = dims
+    return int(round(per_width * half / width)), int(round(per_width * depth / width))
+
+
+def half_layer(nx, ny, dims):
     """Structured triangle mesh of the half layer and its tagged boundary facets."""
-    msh = dmesh.create_rectangle(MPI.COMM_WORLD, [np.array([0.0, -DEPTH]), np.array([HALF_LAYER, 0.0])],
+    width, half, depth = dims
+    msh = dmesh.create_rectangle(MPI.COMM_WORLD, [np.array([0.0, -depth]), np.array([half, 0.0])],
                                  [nx, ny], cell_type=dmesh.CellType.triangle)
     tol = 1e-9
     where = {  # tag: points -> on that boundary (a facet is taken when all its vertices are)
-        1: lambda x: (np.abs(x[1]) < tol) & (x[0] < WIDTH / 2 + tol),  # footing
+        1: lambda x: (np.abs(x[1]) < tol) & (x[0] < width / 2 + tol),  # footing
         2: lambda x: np.abs(x[0]) < tol,                          # symmetry
-        3: lambda x: np.abs(x[0] - HALF_LAYER) < tol,             # side
-        4: lambda x: np.abs(x[1] + DEPTH) < tol,                  # base
+        3: lambda x: np.abs(x[0] - half) < tol,             # side
+        4: lambda x: np.abs(x[1] + depth) < tol,                  # base
     }
     fdim = msh.topology.dim - 1
     msh.topology.create_connectivity(fdim, msh.topology.dim)
@@ -94,10 +108,11 @@ def half_layer(nx, ny):
     return msh, dmesh.meshtags(msh, fdim, facets[order].astype(np.int32), tags[order])
 
 
-def reference(nx, ny, control):
-    """Reference value on an nx x ny mesh: centre settlement (flexible, m) or net bearing
-    pressure (rigid, Pa), both positive downward."""
-    msh, tags = half_layer(nx, ny)
+def reference(per_width, control, dims):
+    """Reference value on a mesh of per_width cells per footing width: centre settlement
+    (flexible, m) or net bearing pressure (rigid, Pa), both positive downward."""
+    msh, tags = half_layer(*cells(per_width, dims), dims)
+    width = dims[0]
     V = fem._lagrange_space(msh, 2, shape=(2,))
     fdim = msh.topology.dim - 1
 
@@ -126,7 +141,7 @@ def reference(nx, ny, control):
         w = dfem.Function(V)
         w.x.array[footing_y[1]] = 1.0
         half_force = dfem.assemble_scalar(dfem.form(ufl.inner(sigma(uh), ufl.sym(ufl.grad(w))) * ufl.dx))
-        return -2.0 * float(half_force) / WIDTH
+        return -2.0 * float(half_force) / width
     # Settlement of the centre: -u_y at the vertex (0, 0)
     msh.topology.create_connectivity(0, msh.topology.dim)
     centre = dmesh.locate_entities_boundary(msh, 0, lambda x: (np.abs(x[0]) < 1e-9) & (np.abs(x[1]) < 1e-9))
@@ -144,7 +159,9 @@ def dof_count(nx, ny):
 def main():
     result = {"command": ".venv/bin/python -m bench.footing_elastic (from the repository root)",
               "case": "cases/footing_elastic.toml", "rigid_overrides": RIGID}
-    msh = fem.read_mesh(MESH) if os.path.isfile(MESH) else None
+    if not os.path.isfile(MESH):
+        fem.make_msh(os.path.join(ROOT, "meshes", "footing.geo"), MESH)
+    msh, dims = fem.read_mesh(MESH), dimensions(MESH)
     runs = os.path.join(ROOT, "runs", "footing_elastic")
     rows = []
     for control, what, unit in (("flexible", "centre settlement", "m"), ("rigid", "net bearing pressure", "Pa")):
@@ -152,10 +169,10 @@ def main():
         mine = ours(control, os.path.join(runs, control))
         t_ours = time.time() - t
         ref = {}
-        for nx, ny in (FINE, COARSE):
+        for per in (FINE, COARSE):
             t = time.time()
-            ref[f"{nx}x{ny}"] = (reference(nx, ny, control), time.time() - t)
-        fine, coarse = ref[f"{FINE[0]}x{FINE[1]}"][0], ref[f"{COARSE[0]}x{COARSE[1]}"][0]
+            ref["%dx%d" % cells(per, dims)] = (reference(per, control, dims), time.time() - t)
+        fine, coarse = ref["%dx%d" % cells(FINE, dims)][0], ref["%dx%d" % cells(COARSE, dims)][0]
         # Richardson, first order: the rigid footing's edge singularity makes its force
         # converge like h (observed: the change halves per halving of h)
         extrapolated = 2.0 * fine - coarse
@@ -167,14 +184,13 @@ def main():
             "reference_coarse_vs_fine": (coarse - fine) / fine,
             "wall_s": {"ours": round(t_ours, 2), **{k: round(v[1], 2) for k, v in ref.items()}}}
         rows.append((control, what, mine, fine, coarse, (mine - fine) / fine, (coarse - fine) / fine))
-    if msh is None:
-        msh = fem.read_mesh(MESH)
+    result["layer"] = dict(zip(("footing_width", "half_width", "depth"), dims))
     result["meshes"] = {
         "ours": {"file": "meshes/footing.msh", "cells": msh.mesh.topology.index_map(2).size_local,
                  "vertices": msh.mesh.topology.index_map(0).size_local, "element": "P2 triangles"},
-        **{f"reference_{k}": {"cells_x_y": [nx, ny], "triangles": 2 * nx * ny, "dofs": dof_count(nx, ny),
-                               "element": "P2 triangles (dolfinx.mesh.create_rectangle)"}
-           for k, (nx, ny) in (("fine", FINE), ("coarse", COARSE))}}
+        **{f"reference_{k}": {"cells_x_y": list(cells(per, dims)), "triangles": 2 * int(np.prod(cells(per, dims))),
+                               "dofs": dof_count(*cells(per, dims)), "element": "P2 triangles (dolfinx.mesh.create_rectangle)"}
+           for k, per in (("fine", FINE), ("coarse", COARSE))}}
     os.makedirs(os.path.join(ROOT, "docs", "footing"), exist_ok=True)
     with open(os.path.join(ROOT, "docs", "footing", "elastic.json"), "w") as fh:
         json.dump(result, fh, indent=2)

@@ -3,10 +3,10 @@
 // Physical curves name the boundaries the problem refers to; the mesh is refined
 // towards the footing (finest at its edge, where the strain concentrates).
 B = 1.0;          // footing width (the mesh holds x in [0, B/2] of it)
-L = 3.0 * B;      // half-width of the layer
-D = 2.0 * B;      // depth of the layer
+L = 5.0 * B;      // half-width of the layer (Prandtl's mechanism for phi = 30 deg reaches 4.8 B)
+D = 2.5 * B;      // depth of the layer (the mechanism for phi = 30 deg reaches 1.6 B)
 h_fine = 0.1 * B; // element size at the footing
-h_far = 0.6 * B;  // element size far from it
+h_far = 0.8 * B;  // element size far from it
 
 Point(1) = {0, 0, 0, h_fine};
 Point(2) = {B / 2, 0, 0, h_fine};
@@ -28,7 +28,7 @@ Field[2].InField = 1;
 Field[2].SizeMin = h_fine;
 Field[2].SizeMax = h_far;
 Field[2].DistMin = 0.25 * B;
-Field[2].DistMax = 2.5 * B;
+Field[2].DistMax = 3.0 * B;
 Background Field = 2;
 Mesh.MeshSizeExtendFromBoundary = 0;
 Mesh.MeshSizeFromPoints = 0;

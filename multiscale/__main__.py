@@ -69,6 +69,16 @@ def _cmd_figures(args):
     return 0
 
 
+def _cmd_footing_figures(args):
+    from multiscale import report
+    if not os.path.isfile(os.path.join(args.run, "footing.csv")):
+        raise CaseError(f"footing-figures: {args.run} holds no footing.csv")
+    curves = [tuple(c.split("=", 1)) for c in args.curve]
+    print(report.describe_footing(report.footing_figures(args.run, args.element, args.out, curves)))
+    print(f"figures and summary.json in {args.out}")
+    return 0
+
+
 def _terminate(signum, frame):
     # batch schedulers send SIGTERM before they kill: unwind, so the pool stops its workers
     # and the files stay whole (the last checkpoint is what --resume continues from)
@@ -99,6 +109,12 @@ def main(argv=None):
     f.add_argument("--nx", type=int, default=8, help="elements across the width (band width in elements)")
     f.add_argument("--width", type=float, default=0.05, help="specimen width, m")
     f.set_defaults(func=_cmd_figures)
+    ff = sub.add_parser("footing-figures", help="load-settlement curve, mechanism and Prandtl comparison of a footing run")
+    ff.add_argument("run", help="footing run folder")
+    ff.add_argument("--element", default="runs/rve-biaxial", help="pure-DEM element-test folder (friction angles)")
+    ff.add_argument("--out", default="docs/footing", help="folder for figures and summary.json")
+    ff.add_argument("--curve", action="append", default=[], metavar="LABEL=DIR", help="another run's curve to draw")
+    ff.set_defaults(func=_cmd_footing_figures)
     args = parser.parse_args(argv)
     try:
         return args.func(args)

@@ -133,3 +133,50 @@ def curve_errors(ref, other):
     a, b = np.interp(grid, ex, sx), np.interp(grid, eo, so)
     l2 = float(np.sqrt(np.mean((b - a) ** 2)) / np.sqrt(np.mean(a ** 2)))
     return {"l2": l2, "peak": float(so.max() / sx.max() - 1.0), "strain_range": float(upto)}
+
+
+# ---------------------------------------------------------------- the strip footing
+
+def bearing_factor_nq(phi_deg):
+    """Prandtl's N_q = exp(pi tan phi) tan^2(45 deg + phi/2): q_ult = q N_q for a weightless,
+    cohesionless soil under the surcharge q."""
+    t = math.radians(phi_deg)
+    return math.exp(math.pi * math.tan(t)) * math.tan(math.pi / 4 + t / 2) ** 2
+
+
+def friction_angle(sigma1, sigma3):
+    """Mobilised plane-strain friction angle (deg) of principal stresses (either sign convention)."""
+    s1, s3 = abs(sigma1), abs(sigma3)
+    return math.degrees(math.asin((s1 - s3) / (s1 + s3)))
+
+
+def prandtl_mechanism(half_width, phi_deg, n=40):
+    """Prandtl's mechanism under a rough strip footing of half-width b on the half x >= 0 (footing
+    on y = 0): the active wedge, the log-spiral fan centred at the footing edge, the passive wedge.
+    Returns {"outline": (m, 2) from the wedge apex on x = 0 to where the mechanism meets the
+    surface, "rays": [(2, 2) segments from the edge: to the apex and to the spiral's end]}."""
+    b, phi = half_width, math.radians(phi_deg)
+    alpha = math.pi / 4 + phi / 2
+    edge = np.array([b, 0.0])
+    apex = np.array([0.0, -b * math.tan(alpha)])
+    r0 = float(np.hypot(*(apex - edge)))
+    theta0 = alpha - math.pi  # the direction from the edge to the apex
+    theta = np.linspace(theta0, theta0 + math.pi / 2, n)
+    r = r0 * np.exp((theta - theta0) * math.tan(phi))
+    spiral = edge + np.stack([r * np.cos(theta), r * np.sin(theta)], axis=1)
+    end = spiral[-1]
+    surface = np.array([end[0] + abs(end[1]) / math.tan(math.pi / 4 - phi / 2), 0.0])
+    return {"outline": np.vstack([apex, spiral, surface]), "rays": [np.array([edge, apex]), np.array([edge, end])]}
+
+
+def failure_zone(stress_history, ratio):
+    """Gauss points whose stress ratio q/|p| reached ``ratio`` at any saved step: stress_history
+    is (steps, n, 3)."""
+    from multiscale.tensors import stress_ratio
+    return np.max(stress_ratio(np.asarray(stress_history)), axis=0) >= ratio
+
+
+def gauss_series(run_dir, key):
+    """One Gauss-point field over every saved step, (steps, n, ...)."""
+    with h5py.File(os.path.join(run_dir, "gauss.h5"), "r") as f:
+        return np.array([f[k][key][()] for k in sorted(f) if k.startswith("step_")])

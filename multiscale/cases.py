@@ -32,8 +32,9 @@ def _s(default, choices=None):
     return dict(default=default, metadata=dict(kind=str, choices=choices))
 
 
-def _ints(default):
-    return dict(default=tuple(default), metadata=dict(kind=tuple, item=int))
+def _list(item, default=()):
+    """A list of items (int, str, or a dataclass for an array of tables), held as a tuple."""
+    return dict(default=tuple(default), metadata=dict(kind=tuple, item=item))
 
 
 def field(spec):
@@ -74,7 +75,37 @@ class Footing:
     interface: str = field(_s("rough", ("rough", "smooth")))
 
 
-PROBLEMS = {"biaxial": Biaxial, "footing": Footing}
+@dataclasses.dataclass(frozen=True)
+class Displacement:
+    """u_component of a named boundary: rate x the load parameter (0: held fixed)."""
+    boundary: str = field(_s(""))
+    component: str = field(_s("x", ("x", "y")))
+    rate: float = field(_f(0.0))  # m per unit of the load parameter
+
+
+@dataclasses.dataclass(frozen=True)
+class Pressure:
+    """A normal pressure (compression positive) on a named boundary: value + rate x the load parameter."""
+    boundary: str = field(_s(""))
+    value: float = field(_f(0.0))  # Pa
+    rate: float = field(_f(0.0))   # Pa per unit of the load parameter
+
+
+@dataclasses.dataclass(frozen=True)
+class MeshProblem:
+    """Any plane-strain body from a gmsh mesh, its named boundaries held, moved or loaded as the
+    case says ([[problem.displacement]] and [[problem.pressure]] tables); load parameter: 'load'."""
+    type: str = field(_s("mesh", ("mesh",)))
+    mesh_file: str = field(_s(""))
+    # the isotropic stress every point starts from (compression positive): in equilibrium with
+    # pressures of that value (an RVE packing is consolidated at it)
+    initial_pressure: float = field(_f(0.0, lo=0))
+    displacement: tuple = field(_list(Displacement))
+    pressure: tuple = field(_list(Pressure))
+    free: tuple = field(_list(str))  # named boundaries left traction-free
+
+
+PROBLEMS = {"biaxial": Biaxial, "footing": Footing, "mesh": MeshProblem}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -115,7 +146,7 @@ class Material:
     surrogate_refresh: float = field(_f(1e-3, lo=0, lo_open=True))
     # heterogeneous RVE fields: packing holds "{seed}" and every Gauss point gets one of packing_seeds,
     # drawn by a generator seeded with assignment_seed; () = the one packing file everywhere
-    packing_seeds: tuple = field(_ints(()))
+    packing_seeds: tuple = field(_list(int))
     assignment_seed: int = field(_i(1, lo=0))
     young: float = field(_f(1e8, lo=0, lo_open=True))
     poisson: float = field(_f(0.3, lo=-1, hi=0.4999, lo_open=True))
@@ -195,6 +226,23 @@ class Recipe:
     max_consolidation_steps: int = field(_i(400000, lo=1, hi=10 ** 9))
 
 
+@dataclasses.dataclass(frozen=True)
+class ElementTest:
+    """The pure-DEM drained biaxial element test of one RVE (yade_scripts.element_test)."""
+    target: float = field(_f(0.1, lo=0, hi=0.5, lo_open=True))           # final axial strain
+    confining: float = field(_f(1e5, lo=0, lo_open=True))                # lateral stress, Pa, positive
+    dem_steps_per_strain: float = field(_f(1e5, lo=0, lo_open=True))
+    every: float = field(_f(1e-3, lo=0, hi=0.5, lo_open=True))           # axial strain between records
+
+
+def element_test(values):
+    """Element-test parameters -> validated ElementTest."""
+    e = _table("element_test", ElementTest, values)
+    if e.every > e.target:
+        raise CaseError(f"element_test.every must be <= element_test.target, got {e.every:g} > {e.target:g}")
+    return e
+
+
 def recipe(values):
     """A dict of RVE parameters (unknown keys refused) -> validated Recipe."""
     r = _table("rve", Recipe, values)
@@ -224,6 +272,10 @@ def _check(section, f, value):
             raise CaseError(f"{key} must be {'>' if m['lo_open'] else '>='} {lo:g}, got {value:g}")
         if hi is not None and value > hi:
             raise CaseError(f"{key} must be <= {hi:g}, got {value:g}")
+    elif kind is tuple and dataclasses.is_dataclass(m["item"]):
+        if not isinstance(value, (list, tuple)) or not all(isinstance(v, dict) for v in value):
+            raise CaseError(f"{key} must be an array of tables ([[{key}]]), got {value!r}")
+        value = tuple(_table(f"{key}[{i}]", m["item"], v) for i, v in enumerate(value))
     elif kind is tuple:
         if not isinstance(value, (list, tuple)) or not all(
                 isinstance(v, m["item"]) and not isinstance(v, bool) for v in value):
@@ -297,6 +349,13 @@ def _cross_check(case):
     if pr.type == "biaxial" and pr.mesh_file == "" and pr.platens == "smooth" and pr.nx % 2:
         raise CaseError(f"problem.nx must be even with smooth platens (the bottom-centre node "
                         f"is fixed in x), got {pr.nx}")
+    if pr.type == "mesh":
+        if not pr.mesh_file:
+            raise CaseError("problem.mesh_file is required with problem.type = 'mesh'")
+        for name in ("displacement", "pressure"):
+            for i, item in enumerate(getattr(pr, name)):
+                if not item.boundary:
+                    raise CaseError(f"problem.{name}[{i}].boundary is required (a physical group of the mesh)")
     if pr.type == "footing" and pr.control == "pressure" and not pr.surcharge > 0:
         raise CaseError("problem.surcharge must be > 0 with problem.control = 'pressure' (the load parameter is "
                         f"the net footing pressure in units of it), got {pr.surcharge:g}")
@@ -371,7 +430,9 @@ def _toml_value(v):
     if isinstance(v, str):
         return json.dumps(v)
     if isinstance(v, (tuple, list)):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"  # JSON string escapes are valid TOML basic-string escapes
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if isinstance(v, dict):  # an inline table (an array of tables' item)
+        return "{" + ", ".join(f"{k} = {_toml_value(x)}" for k, x in v.items()) + "}"  # JSON string escapes are valid TOML basic-string escapes
     raise TypeError(f"cannot write {v!r} as TOML")
 
 

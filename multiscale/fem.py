@@ -200,6 +200,14 @@ def read_mesh(path):
     except ImportError as exc:
         raise ValueError(f"reading {path} needs the gmsh python module (Debian's python3-gmsh, "
                          f"installed by make setup), which is not importable: {exc}") from exc
+    try:  # gmsh would parse anything else as a .geo script (and keep its parser's state)
+        with open(path, "rb") as fh:
+            head = fh.read(64)
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot read it ({exc.strerror})") from None
+    if not head.lstrip().startswith(b"$MeshFormat"):
+        raise ValueError(f"{path}: not a gmsh .msh file (no $MeshFormat header; make it from a .geo with "
+                         f"python -m multiscale mesh)")
     gmsh.initialize(["", "-v", "0"])
     try:
         try:

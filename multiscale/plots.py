@@ -104,3 +104,50 @@ def plot_micro_history(histories, title, png_path):
     fig.savefig(png_path, dpi=110)
     plt.close(fig)
     return png_path
+
+
+def plot_load_settlement(curves, lines, png_path, title="Strip footing: bearing pressure against settlement"):
+    """curves: (label, settlement / B, bearing pressure Pa); lines: (label, pressure Pa) drawn level."""
+    fig, ax = plt.subplots(figsize=(6.4, 4.6))
+    for label, s, q in curves:
+        ax.plot(100 * np.asarray(s), np.asarray(q) / 1e3, label=label)
+    for k, (label, q) in enumerate(lines):
+        ax.axhline(q / 1e3, ls=("--", ":", "-.")[k % 3], color="0.4", lw=1)
+        ax.text(0.5, q / 1e3, label, va="bottom", fontsize=8, color="0.3")
+    ax.set_xlabel("settlement / footing width (%)")
+    ax.set_ylabel("bearing pressure (kPa, downward positive)")
+    ax.set_title(title, fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="lower right")
+    fig.tight_layout()
+    fig.savefig(png_path, dpi=120)
+    plt.close(fig)
+    return png_path
+
+
+def plot_footing_field(coords, values, mechanisms, half_width, png_path, label, title):
+    """A Gauss-point field on the deformed half layer (triangulated between the Gauss points),
+    the footing, and Prandtl mechanisms: (label, analysis.prandtl_mechanism(...))."""
+    import matplotlib.tri as mtri
+    x, y = np.asarray(coords)[:, 0], np.asarray(coords)[:, 1]
+    fig, ax = plt.subplots(figsize=(8, 4.6))
+    tc = ax.tricontourf(mtri.Triangulation(x, y), np.asarray(values), levels=24, cmap="jet")
+    for k, (name, mech) in enumerate(mechanisms):
+        style = ("w--", "w:")[k % 2]
+        ax.plot(*mech["outline"].T, style, lw=1.2, label=name)
+        for ray in mech["rays"]:
+            ax.plot(*ray.T, style, lw=0.8)
+    ax.plot([0, half_width], [y.max(), y.max()], "k-", lw=5, solid_capstyle="butt")
+    ax.set_aspect("equal")
+    ax.set_xlim(0, x.max())
+    ax.set_ylim(y.min(), y.max() + 0.05 * (y.max() - y.min()))
+    ax.set_xlabel("x (m, symmetry axis at 0)")
+    ax.set_ylabel("y (m)")
+    ax.set_title(title, fontsize=10)
+    if mechanisms:
+        ax.legend(fontsize=8, loc="lower right")
+    fig.colorbar(tc, ax=ax, label=label, shrink=0.8)
+    fig.tight_layout()
+    fig.savefig(png_path, dpi=120)
+    plt.close(fig)
+    return png_path

@@ -9,13 +9,14 @@
 """
 import csv
 import json
+import math
 import os
 import subprocess
 import sys
 
 import numpy as np
 
-from multiscale import analysis, plots
+from multiscale import analysis, cases, plots
 from multiscale.tensors import fabric_anisotropy
 
 
@@ -113,4 +114,102 @@ def describe(summary):
     if "band_predictions_deg" in summary:
         p = summary["band_predictions_deg"]
         lines.append("predicted inclinations: " + ", ".join(f"{k} {v:.1f} deg" for k, v in p.items()))
+    return "\n".join(lines)
+
+
+# ---------------------------------------------------------------- the strip footing (make footing)
+
+FAILURE_FRACTION = 0.9  # a Gauss point is in the failure zone once q/|p| reached 0.9 sin(phi_peak)
+
+
+def element_angles(element_dir):
+    """(peak, critical-state) friction angles (deg) from a pure-DEM element test folder: the peak
+    as the test reports it, the critical state from its stresses at the end (10 % strain)."""
+    with open(os.path.join(element_dir, "element_test.json")) as f:
+        e = json.load(f)
+    return e["peak_friction_angle_deg"], analysis.friction_angle(e["axial_stress_at_end"], e["lateral_stress_mean"])
+
+
+def footing_summary(run_dir, element_dir):
+    rec = plots.read_csv(os.path.join(run_dir, "footing.csv"))
+    s, q = rec["settlement_ratio"], rec["bearing_pressure"]
+    case = cases.load(os.path.join(run_dir, "case.toml"))
+    surcharge = case.problem.surcharge
+    k = int(np.argmax(q))
+    tail = q[-6:]
+    out = {
+        "run": os.path.relpath(run_dir), "steps": int(len(s)), "final_settlement_ratio": float(s[-1]),
+        "q_max": float(q[k]), "q_max_settlement_ratio": float(s[k]), "q_final": float(q[-1]),
+        # how much the pressure still rose over the last five steps, relative to it
+        "final_rise_last_5_steps": float((tail[-1] - tail[0]) / tail[-1]) if len(tail) > 1 else 0.0,
+        "surcharge": surcharge, "wall_time_s": float(np.sum(rec["wall_time_s"])),
+        "dem_steps_total": int(np.sum(rec["dem_steps_total"])),
+        "newton_iterations_mean": float(np.mean(rec["newton_iterations"])),
+        "newton_iterations_max": int(np.max(rec["newton_iterations"])),
+        "carried_steps": int(np.sum(rec["carried"])), "cutbacks_total": int(np.sum(rec["cutbacks"])),
+        "residual_median": float(np.median(rec["residual"])), "residual_max": float(np.max(rec["residual"])),
+    }
+    if element_dir and os.path.isfile(os.path.join(element_dir, "element_test.json")):
+        peak, cs = element_angles(element_dir)
+        out["prandtl"] = {name: {"phi_deg": phi, "N_q": analysis.bearing_factor_nq(phi),
+                                 "q_ult": surcharge * analysis.bearing_factor_nq(phi),
+                                 "measured_over_predicted": float(q[k]) / (surcharge * analysis.bearing_factor_nq(phi))}
+                          for name, phi in (("peak", peak), ("critical_state", cs))}
+        stress = analysis.gauss_series(run_dir, "stress")
+        zone = analysis.failure_zone(stress, FAILURE_FRACTION * math.sin(math.radians(peak)))
+        dem = analysis.gauss_series(run_dir, "dem_steps").sum(axis=0)
+        out["dem_work_split"] = {"failure_zone_ratio": FAILURE_FRACTION * math.sin(math.radians(peak)),
+                                 "points_in_zone": int(zone.sum()), "points": int(zone.size),
+                                 "dem_steps_in_zone": int(dem[zone].sum()), "dem_steps_outside": int(dem[~zone].sum()),
+                                 "share_in_zone": float(dem[zone].sum() / max(dem.sum(), 1))}
+    return out
+
+
+def footing_figures(run_dir, element_dir, out, curves=()):
+    """load_settlement.{png,csv}, mechanism.png (accumulated deviatoric strain, Prandtl's mechanism
+    for the peak and critical-state angles), summary.json; ``curves``: more (label, run folder)."""
+    os.makedirs(out, exist_ok=True)
+    summary = footing_summary(run_dir, element_dir)
+    rec = plots.read_csv(os.path.join(run_dir, "footing.csv"))
+    with open(os.path.join(out, "load_settlement.csv"), "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["settlement_ratio", "bearing_pressure_kpa", "newton_iterations", "residual", "dem_steps", "wall_time_s"])
+        for row in zip(rec["settlement_ratio"], rec["bearing_pressure"], rec["newton_iterations"], rec["residual"],
+                       rec["dem_steps_total"], rec["wall_time_s"]):
+            w.writerow([f"{row[0]:.6g}", f"{row[1] / 1e3:.6g}", int(row[2]), f"{row[3]:.3g}", int(row[4]), f"{row[5]:.3g}"])
+    lines = [(f"Prandtl q N_q, phi {p['phi_deg']:.1f} deg ({name.replace('_', ' ')})", p["q_ult"])
+             for name, p in summary.get("prandtl", {}).items()]
+    drawn = [("FEMxDEM, 400-disk RVEs", rec["settlement_ratio"], rec["bearing_pressure"])]
+    for label, d in curves:
+        r = plots.read_csv(os.path.join(d, "footing.csv"))
+        drawn.append((label, r["settlement_ratio"], r["bearing_pressure"]))
+    plots.plot_load_settlement(drawn, lines, os.path.join(out, "load_settlement.png"))
+    g = analysis.load_gauss(run_dir)
+    case = cases.load(os.path.join(run_dir, "case.toml"))
+    from multiscale import problems
+    problem = problems.build(case.problem)
+    mesh = problem.mesh()
+    problem.conditions(mesh)
+    half = problem.width / 2
+    mechs = [(f"Prandtl, phi {p['phi_deg']:.1f} deg", analysis.prandtl_mechanism(half, p["phi_deg"]))
+             for p in summary.get("prandtl", {}).values()]
+    plots.plot_footing_field(g["coordinates"], g["shear_strain"], mechs, half, os.path.join(out, "mechanism.png"),
+                             "accumulated deviatoric strain",
+                             f"settlement {100 * summary['final_settlement_ratio']:.1f} % of B: deviatoric strain and "
+                             "Prandtl's mechanism")
+    with open(os.path.join(out, "summary.json"), "w") as f:
+        json.dump(summary, f, indent=2)
+    return summary
+
+
+def describe_footing(s):
+    lines = [f"footing: q_max {s['q_max'] / 1e3:.0f} kPa at settlement {100 * s['q_max_settlement_ratio']:.1f} % of B "
+             f"({s['steps']} steps, {s['wall_time_s'] / 60:.1f} min, {s['newton_iterations_mean']:.1f} iterations per step)"]
+    for name, p in s.get("prandtl", {}).items():
+        lines.append(f"  Prandtl ({name}, phi {p['phi_deg']:.1f} deg): q N_q = {p['q_ult'] / 1e3:.0f} kPa, "
+                     f"measured / predicted {p['measured_over_predicted']:.2f}")
+    if "dem_work_split" in s:
+        d = s["dem_work_split"]
+        lines.append(f"  DEM work: {100 * d['share_in_zone']:.0f} % in the failure zone ({d['points_in_zone']} of "
+                     f"{d['points']} Gauss points)")
     return "\n".join(lines)

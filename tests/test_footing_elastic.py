@@ -12,10 +12,10 @@ Tolerances from the measured numbers (our mesh meshes/footing.geo, h = 0.1 B at 
 """
 import os
 
-from bench.footing_elastic import ROOT, ours, reference
+from bench.footing_elastic import ROOT, dimensions, ours, reference
 from multiscale import fem
 
-REFERENCE_CELLS = (120, 80)
+REFERENCE_CELLS = 30  # per footing width
 
 
 def _mesh(tmp_path):
@@ -26,12 +26,14 @@ def _mesh(tmp_path):
 
 
 def test_flexible_settlement_matches_reference(tmp_path):
-    mine = ours("flexible", str(tmp_path / "run"), mesh=_mesh(tmp_path))
-    ref = reference(*REFERENCE_CELLS, "flexible")
+    mesh = _mesh(tmp_path)
+    mine = ours("flexible", str(tmp_path / "run"), mesh=mesh)
+    ref = reference(REFERENCE_CELLS, "flexible", dimensions(mesh))
     assert abs(mine / ref - 1.0) < 2e-3, (mine, ref)
 
 
 def test_rigid_bearing_pressure_matches_reference(tmp_path):
-    mine = ours("rigid", str(tmp_path / "run"), mesh=_mesh(tmp_path))
-    ref = reference(*REFERENCE_CELLS, "rigid")
+    mesh = _mesh(tmp_path)
+    mine = ours("rigid", str(tmp_path / "run"), mesh=mesh)
+    ref = reference(REFERENCE_CELLS, "rigid", dimensions(mesh))
     assert abs(mine / ref - 1.0) < 2e-2, (mine, ref)

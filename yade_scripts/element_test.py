@@ -16,6 +16,7 @@ import os
 import sys
 import time
 
+from multiscale import cases
 from yade_scripts import dem
 from yade_scripts.dem import O
 
@@ -25,11 +26,8 @@ COLUMNS = ["axial_strain", "axial_stress", "lateral_stress", "volumetric_strain"
 
 
 def run(packing, out, target=0.1, confining=1e5, dem_steps_per_strain=1e5, every=0.001, log=print):
-    for name, v, ok in (("target", target, 0 < target < 0.5), ("confining", confining, confining > 0),
-                        ("dem_steps_per_strain", dem_steps_per_strain, dem_steps_per_strain > 0),
-                        ("every", every, 0 < every <= target)):
-        if not ok:
-            raise ValueError(f"element test: {name}={v!r} is out of range")
+    cases.element_test(dict(target=target, confining=confining, dem_steps_per_strain=dem_steps_per_strain,
+                            every=every))  # the one validator; CaseError (a ValueError) names the key
     O.load(packing)
     h0 = O.cell.hSize
     area0 = dem.cell_area()

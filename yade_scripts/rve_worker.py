@@ -278,6 +278,7 @@ class Worker:
                 os._exit(0)
             if msg[0]["cmd"] == "continue":
                 de, active = msg[1]["dstrain"], msg[1].get("active")
+                active = None if active is None else active.astype(bool)  # bools travel as uint8
                 continue
             os.close(cmd_r)
             os.close(res_w)

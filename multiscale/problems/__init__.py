@@ -41,7 +41,8 @@ class Problem(abc.ABC):
         return f"{self.spec.type} problem"
 
 
-PROBLEMS = {"biaxial": "multiscale.problems.biaxial", "footing": "multiscale.problems.footing"}
+PROBLEMS = {"biaxial": "multiscale.problems.biaxial", "footing": "multiscale.problems.footing",
+            "mesh": "multiscale.problems.mesh"}
 
 
 def build(spec):
