@@ -138,10 +138,12 @@ class Material:
     tangent: str = field(_s("kr", ("kr", "initial", "perturbation")))
     probe_strain: float = field(_f(1e-4, lo=0, hi=0.05, lo_open=True))
     # mixed fidelity (docs/footing.md): a Gauss point whose stress ratio q/|p| is below this is answered
-    # by its RVE's last answer and tangent, sigma = sigma_rve + D (strain since its RVE last ran), not by
-    # a DEM run; it goes back to its RVE (for the rest of the step, never the other way inside a step)
-    # once that predicted ratio reaches the threshold or its strain since the last run passes
-    # surrogate_refresh; 0 = every point runs its RVE
+    # by a cheap model fitted to its own RVE, sigma = sigma_rve + a D_rve (strain since its RVE last ran),
+    # with sigma_rve, D_rve the RVE's last answer and tangent and a its secant factor (the RVE's work
+    # over all its strain against D_rve's), not by a DEM run; it goes back to its RVE (for the rest of
+    # the step, never the other way inside a step) once that predicted ratio reaches the threshold or
+    # its strain since the last run passes surrogate_refresh. A point runs its RVE in the first step.
+    # 0 = every point runs its RVE
     surrogate_ratio: float = field(_f(0.0, lo=0, hi=1.0))
     surrogate_refresh: float = field(_f(1e-3, lo=0, lo_open=True))
     # heterogeneous RVE fields: packing holds "{seed}" and every Gauss point gets one of packing_seeds,
@@ -393,6 +395,8 @@ def load(path, overrides=()):
         raise CaseError(f"cannot read case file {path}: {exc.strerror}") from exc
     except tomllib.TOMLDecodeError as exc:
         raise CaseError(f"{path}: invalid TOML: {exc}") from exc
+    except UnicodeDecodeError:
+        raise CaseError(f"{path}: not a text (UTF-8) TOML case file") from None
     return resolve_paths(from_dict(apply_overrides(data, overrides)))
 
 

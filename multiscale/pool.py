@@ -135,7 +135,9 @@ class RvePool(Material):
             # mixed fidelity: each RVE's answer when it last ran, and the strain the cheap model
             # took for it since (committed values)
             self.rve_stress, self.rve_tangent = self.stress.copy(), self.tangent.copy()
+            self.initial_stress = self.stress.copy()
             self.secant = np.full(self.n_points, np.nan)  # fitted at each run; NaN: not run yet
+            self.rve_strain = np.zeros((self.n_points, 3))  # all the strain each RVE has been given
             self.lag = np.zeros((self.n_points, 3))
             self._dem = None  # the points run by their RVE in this step (it only grows inside a step)
             self._acc_steps = np.zeros(self.n_points, dtype=np.int64)  # DEM steps of this step so far
@@ -261,7 +263,8 @@ class RvePool(Material):
             cat["tangent"] = self.initial_tangent
         if self.surrogate_ratio > 0:
             cheap = ~self._dem
-            cat["stress"][cheap], cat["tangent"][cheap] = guess[cheap], self.rve_tangent[cheap]
+            cat["stress"][cheap] = guess[cheap]
+            cat["tangent"][cheap] = self.secant[cheap, None, None] * self.rve_tangent[cheap]
         self._trial = (cat["stress"], cat["tangent"])
         unb = cat["unbalanced"]
         apart = np.flatnonzero(np.isnan(unb))  # YADE's ratio is NaN without a single contact
@@ -311,10 +314,12 @@ class RvePool(Material):
         self.step_dem_steps, self._acc_steps = self._acc_steps, np.zeros(self.n_points, dtype=np.int64)
         if self.surrogate_ratio > 0:
             ran = self._dem
-            # the cheap model of a point is its RVE's last tangent scaled by how the RVE answered
-            # its last run: the Kruyt-Rothenburg tangent holds every contact stiff, and a packing
-            # that slides is softer by a factor this secant measures
-            de, ds = self._total[ran], self.stress[ran] - self.rve_stress[ran]
+            # the cheap model of a point is its RVE's last tangent scaled by a secant factor fitted
+            # to everything that RVE has done since the start: the Kruyt-Rothenburg tangent holds
+            # every contact stiff, and a packing that slides answers softer (over all of its strain,
+            # not the last step's, so that the DEM's noise on small increments does not set it)
+            self.rve_strain[ran] += self._total[ran]
+            de, ds = self.rve_strain[ran], self.stress[ran] - self.initial_stress[ran]
             stiff = np.einsum("ni,nij,nj->n", de, self.tangent[ran], de)
             work = np.einsum("ni,ni->n", ds, de)
             fit = np.divide(work, stiff, out=np.ones_like(work), where=stiff > 0)
@@ -351,6 +356,7 @@ class RvePool(Material):
         np.save(os.path.join(directory, "rve_tangent.npy"), self.tangent)
         np.save(os.path.join(directory, "rve_initial_tangent.npy"), self.initial_tangent)
         np.savez(os.path.join(directory, "rve_surrogate.npz"), rve_stress=self.rve_stress, secant=self.secant,
+                 rve_strain=self.rve_strain, initial_stress=self.initial_stress,
                  rve_tangent=self.rve_tangent, lag=self.lag, step_dem_steps=self.step_dem_steps,
                  step_surrogate=self.step_surrogate)
 
@@ -366,7 +372,7 @@ class RvePool(Material):
             self.initial_tangent = np.load(initial)
         with np.load(os.path.join(directory, "rve_surrogate.npz")) as z:
             self.rve_stress, self.rve_tangent, self.lag = z["rve_stress"], z["rve_tangent"], z["lag"]
-            self.secant = z["secant"]
+            self.secant, self.rve_strain, self.initial_stress = z["secant"], z["rve_strain"], z["initial_stress"]
             self.step_dem_steps, self.step_surrogate = z["step_dem_steps"], z["step_surrogate"]
         self._dem, self._acc_steps = None, np.zeros(self.n_points, dtype=np.int64)
         self._trial = None

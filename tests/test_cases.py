@@ -56,7 +56,7 @@ BASE = PROBLEM + MATERIAL  # the least a case names
     ("", "problem.type is required"),
     ("[problem]\nnx = 4\n" + MATERIAL, "problem.type is required"),
     (PROBLEM, "material.type is required"),
-    ('[problem]\ntype = "triaxial"\n' + MATERIAL, "problem.type must be one of 'biaxial', 'footing', got 'triaxial'"),
+    ('[problem]\ntype = "triaxial"\n' + MATERIAL, "problem.type must be one of 'biaxial', 'footing', 'mesh', got 'triaxial'"),
     ("[problem]\ntype = 3\n" + MATERIAL, "problem.type must be one of"),
     ("[problem]\ntype = [\"biaxial\"]\n" + MATERIAL, "problem.type must be one of"),
     (PROBLEM + "surcharge = 1e5\n" + MATERIAL, "unknown key problem.surcharge"),  # a footing key
@@ -118,6 +118,17 @@ def test_cli_case_error_exits_2(capsys):
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "newton.max_iterations must be an integer >= 1, got 0" in err
     assert main(["run", os.path.join(CASES, "no_such_case.toml")]) == 2
+
+
+def test_cli_binary_and_empty_case_files_are_one_line_errors(tmp_path, capsys):
+    binary, empty = tmp_path / "binary.toml", tmp_path / "empty.toml"
+    binary.write_bytes(b"\x00\x01\xff\xfe")
+    empty.write_text("")
+    for path, message in ((binary, "not a text (UTF-8) TOML case file"), (empty, "problem.type is required")):
+        assert main(["run", str(path), "--out", str(tmp_path / "never")]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and message in err
+    assert not (tmp_path / "never").exists()  # nothing ran
 
 
 def test_cli_missing_packing_is_a_case_error(tmp_path, capsys):

@@ -1,6 +1,6 @@
 """The strip footing with real YADE RVEs on a coarse mesh: the load rises as it settles, every
 Gauss point's DEM work is recorded, and the mixed-fidelity mode keeps its promises (a point it
-answers stays below the threshold, the same run when every point refreshes, a resume that
+answers stays below the threshold, the same run when every point is above it, a resume that
 repeats the run)."""
 import csv
 import os
@@ -76,10 +76,11 @@ def test_mixed_fidelity_answers_only_points_below_the_threshold(tmp_path, coarse
     assert sum(int(r["dem_steps_total"]) for r in mixed) < sum(int(r["dem_steps_total"]) for r in full)
 
 
-def test_refreshing_every_point_is_the_full_dem_run(tmp_path, coarse_mesh, rve60, full_dem):
-    out = str(tmp_path / "refresh")
-    run_case(footing_case(coarse_mesh, rve60, "material.surrogate_ratio=0.5", "material.surrogate_refresh=1e-12"),
-             out, console=False)
+def test_a_threshold_below_every_point_is_the_full_dem_run(tmp_path, coarse_mesh, rve60, full_dem):
+    """Every point runs its RVE (its stress ratio is above 1e-9): the mode must not touch the run."""
+    out = str(tmp_path / "all-dem")
+    run_case(footing_case(coarse_mesh, rve60, "material.surrogate_ratio=1e-9"), out, console=False)
+    assert not gauss(out, "surrogate").any()
     for a, b in zip(rows(full_dem), rows(out)):
         a.pop("wall_time_s"), b.pop("wall_time_s")
         assert a == b
@@ -91,6 +92,13 @@ def test_a_mixed_fidelity_resume_repeats_the_run(tmp_path, coarse_mesh, rve60):
     run_case(footing_case(coarse_mesh, rve60, *extra), full, console=False)
     run_case(footing_case(coarse_mesh, rve60, *extra, "loading.steps=2"), part, console=False)
     run_case(footing_case(coarse_mesh, rve60, *extra), part, resume=True, console=False)
-    for a, b in zip(rows(full), rows(part)):
-        a.pop("wall_time_s"), b.pop("wall_time_s")
-        assert a == b
+    a, b = rows(full), rows(part)
+    assert len(a) == len(b) == 3
+    for x, y in zip(a, b):
+        # the same path, and the numbers to round-off: a resumed YADE scene is not yet restored
+        # bit for bit (about 1e-14 here, as in test_multiscale_yade; issue 12)
+        for k in ("newton_iterations", "dem_steps_total", "cutbacks", "carried"):
+            assert x[k] == y[k], (k, x[k], y[k])
+        for k in ("bearing_pressure", "residual"):
+            assert abs(float(x[k]) - float(y[k])) <= 1e-10 * abs(float(x[k])), (k, x[k], y[k])
+    np.testing.assert_array_equal(gauss(full, "surrogate"), gauss(part, "surrogate"))
