@@ -179,10 +179,13 @@ def footing_figures(run_dir, element_dir, out, curves=()):
             w.writerow([f"{row[0]:.6g}", f"{row[1] / 1e3:.6g}", int(row[2]), f"{row[3]:.3g}", int(row[4]), f"{row[5]:.3g}"])
     lines = [(f"Prandtl q N_q, phi {p['phi_deg']:.1f} deg ({name.replace('_', ' ')})", p["q_ult"])
              for name, p in summary.get("prandtl", {}).items()]
-    drawn = [("FEMxDEM, 400-disk RVEs", rec["settlement_ratio"], rec["bearing_pressure"])]
+    start = summary["surcharge"]  # before the first step the footing carries the surcharge stress
+
+    def with_start(r):
+        return np.r_[0.0, r["settlement_ratio"]], np.r_[start, r["bearing_pressure"]]
+    drawn = [("FEMxDEM, 400-disk RVEs", *with_start(rec))]
     for label, d in curves:
-        r = plots.read_csv(os.path.join(d, "footing.csv"))
-        drawn.append((label, r["settlement_ratio"], r["bearing_pressure"]))
+        drawn.append((label, *with_start(plots.read_csv(os.path.join(d, "footing.csv")))))
     plots.plot_load_settlement(drawn, lines, os.path.join(out, "load_settlement.png"))
     g = analysis.load_gauss(run_dir)
     case = cases.load(os.path.join(run_dir, "case.toml"))

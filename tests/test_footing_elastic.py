@@ -1,14 +1,12 @@
 """The elastic strip footing (cases/footing_elastic.toml) against the independent plain-dolfinx
-reference of bench/footing_elastic.py at 120 x 80 cells (docs/footing/elastic.json).
+reference of bench/footing_elastic.py at 30 cells per footing width (docs/footing/elastic.json).
 
 Tolerances from the measured numbers (our mesh meshes/footing.geo, h = 0.1 B at the footing):
-- flexible centre settlement: ours 5.62934e-4 m, reference 5.62957e-4 m (120 x 80, equal to
-  480 x 320 within 1e-6 relative): -0.004 %. Tolerance 0.2 %: 50 x the measured gap, well below
-  what a real error shifts (the load edge one of our elements, 0.1 B, off: +9 %; nu 0.25
-  instead of 0.3: +5 %).
-- rigid rough net bearing pressure: ours 107347 Pa, reference 106727 Pa at 120 x 80 (+0.58 %;
-  +0.97 % against the extrapolated reference, the edge singularity converges like h).
-  Tolerance 2 %.
+- flexible centre settlement: ours 6.35013e-4 m, reference 6.35070e-4 m at both 30 and 60 cells
+  per B: -0.009 %. Tolerance 0.2 %, 20 x the measured gap (on the earlier 3 B x 2 B layer, moving
+  the load edge by one of our elements, 0.1 B, shifted the settlement by 9 %, nu 0.25 by 5 %).
+- rigid rough net bearing pressure: ours 93463 Pa, reference 93069 Pa at 30 cells per B (+0.42 %;
+  +0.65 % against 60 cells per B, the edge singularity converges like h). Tolerance 2 %.
 """
 import os
 
