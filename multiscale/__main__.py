@@ -52,7 +52,7 @@ def _cmd_mesh(args):
     try:
         fem.make_msh(args.geo, args.out)
         m = fem.read_mesh(args.out)
-    except (ValueError, Exception) as exc:  # gmsh raises plain Exceptions with its own message
+    except Exception as exc:  # ValueError from read_mesh; gmsh raises plain Exceptions with its message
         raise CaseError(f"mesh: {args.geo}: {exc}") from None
     cells = m.mesh.topology.index_map(m.mesh.topology.dim).size_local
     print(f"{args.out}: {cells} {m.mesh.topology.cell_type.name} cells, boundaries {', '.join(m.names)}")

@@ -7,7 +7,7 @@
   residuals.csv  one row per Newton iteration (step, attempt, iteration, residual, du)
   gauss.h5       raw Gauss-point data, group step_NNNNNN per saved step (file opened per write)
   fields*.xdmf   ParaView: displacement (CG1) and DG0 cell means of Gauss-point fields
-  checkpoint/    see solver.save_checkpoint
+  checkpoint/    see multiscale.checkpoint
 A resumed run first cuts the record file, residuals.csv and gauss.h5 back to the checkpoint
 step (rewritten via a temporary file and an atomic rename) and writes its fields to a new
 fields_from_NNNNNN.xdmf, so each file describes one consistent history.
@@ -91,7 +91,7 @@ class RunOutput:
         self.case = case
         self.model = model
         self.problem = problem
-        self.fields_order = record_fields(problem)
+        self.columns = record_fields(problem)
         os.makedirs(directory, exist_ok=True)
         self.record_path = os.path.join(directory, problem.record_file)
         self.residual_path = os.path.join(directory, "residuals.csv")
@@ -101,12 +101,12 @@ class RunOutput:
             fh.write(case_toml)
         os.replace(tmp, os.path.join(directory, "case.toml"))
         if resume_step is None:
-            for path, fields in ((self.record_path, self.fields_order), (self.residual_path, RESIDUAL_FIELDS)):
+            for path, fields in ((self.record_path, self.columns), (self.residual_path, RESIDUAL_FIELDS)):
                 with open(path, "w", newline="") as fh:
                     csv.writer(fh).writerow(fields)
             xdmf = "fields.xdmf"
         else:
-            _truncate_csv(self.record_path, self.fields_order, resume_step)
+            _truncate_csv(self.record_path, self.columns, resume_step)
             _truncate_csv(self.residual_path, RESIDUAL_FIELDS, resume_step)
             if os.path.exists(self.gauss_path):
                 with h5py.File(self.gauss_path, "a") as h5:
@@ -128,7 +128,7 @@ class RunOutput:
         self._append(self.residual_path, [step, attempt, iteration, repr(float(residual)), repr(float(du))])
 
     def write_step(self, model, material, state, record, stress):
-        self._append(self.record_path, [record[k] for k in self.fields_order])
+        self._append(self.record_path, [record[k] for k in self.columns])
         out = self.case.output
         step = state.step
         want_gauss = out.gauss_every and step % out.gauss_every == 0

@@ -76,6 +76,16 @@ def voigt6_to_mandel(matrix6, dim=2):
     return t * np.outer(s, s)
 
 
+def tensor4_to_mandel(d4):
+    """A fourth-order tensor (d, d, d, d) with minor symmetries -> its Mandel matrix (3x3 or 6x6)."""
+    d4 = np.asarray(d4, dtype=float)
+    dim = d4.shape[0]
+    pairs = _PAIRS[dim]
+    m = np.array([[d4[a + b] for b in pairs] for a in pairs])
+    s = mandel_scale(dim)
+    return m * np.outer(s, s)
+
+
 def mean_and_deviatoric(stress):
     """Mean stress p = tr(sigma)/d and the deviatoric measure q = sqrt(s:s/2), which in 2D is
     (s1 - s2)/2, the radius of Mohr's circle (the paper's "sqrt(s:s)/2" read as sqrt(s:s/2))."""

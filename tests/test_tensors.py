@@ -52,3 +52,14 @@ def test_prandtl_closed_forms():
     # the passive wedge leaves the spiral at 45 - phi/2 below the horizontal and meets the surface
     assert math.degrees(math.atan2(-spiral_end[1], surface[0] - spiral_end[0])) == pytest.approx(45 - phi / 2)
     assert surface[1] == 0.0
+
+
+def test_fourth_order_tensor_to_mandel_is_the_isotropic_matrix():
+    from multiscale.material import isotropic_tangent
+    lam, mu = 2.0, 3.0
+    eye = np.eye(2)
+    d4 = (lam * np.einsum("ij,kl->ijkl", eye, eye)
+          + mu * (np.einsum("ik,jl->ijkl", eye, eye) + np.einsum("il,jk->ijkl", eye, eye)))
+    young, poisson = mu * (3 * lam + 2 * mu) / (lam + mu), lam / (2 * (lam + mu))
+    # plane strain with these Lame constants
+    np.testing.assert_allclose(tensors.tensor4_to_mandel(d4), isotropic_tangent(young, poisson), rtol=1e-12)

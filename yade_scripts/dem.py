@@ -23,7 +23,8 @@ for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import numpy as np  # noqa: E402
 
-from multiscale.tensors import SQRT2, largest_component, mandel_scale, tensor_to_mandel, voigt6_to_mandel  # noqa: E402
+from multiscale.tensors import (SQRT2, largest_component, tensor4_to_mandel, tensor_to_mandel,  # noqa: E402
+                                voigt6_to_mandel)
 
 def yade_paths():
     """Candidate folders holding YADE's Python package (Debian's yade-double)."""
@@ -171,9 +172,7 @@ def tangent_eq1(c, vol):
     D = (np.einsum("c,ci,cj,ck,cl->ijkl", c["kn"], n, d, n, d)
          + np.einsum("c,ci,cj,ck,cl->ijkl", c["kt"], t, d, t, d)) / vol
     D = 0.25 * (D + D.transpose(1, 0, 2, 3) + D.transpose(0, 1, 3, 2) + D.transpose(1, 0, 3, 2))
-    idx = ((0, 0), (1, 1), (0, 1))
-    M = np.array([[D[a + b] for b in idx] for a in idx])
-    return M * np.outer(mandel_scale(2), mandel_scale(2))
+    return tensor4_to_mandel(D)
 
 
 def fabric_mandel():
