@@ -77,6 +77,7 @@ def main(argv=None):
         row = {"variant": name, "overrides": " ".join(VARIANTS[name]), "status": status, "wall_s": round(wall, 1)}
         if os.path.isfile(os.path.join(out, "footing.csv")):
             rec = read_csv(os.path.join(out, "footing.csv"))
+            row["wall_s"] = round(float(np.sum(rec["wall_time_s"])), 1)  # the steps' own, as for make footing's run
             err = analysis.curve_errors(ref, curve(out))
             row.update(dem_steps=int(np.sum(rec["dem_steps_total"])),
                        dem_steps_share=round(float(np.sum(rec["dem_steps_total"]) / ref_steps), 4),

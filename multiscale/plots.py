@@ -131,7 +131,10 @@ def plot_footing_field(coords, values, mechanisms, half_width, png_path, label, 
     import matplotlib.tri as mtri
     x, y = np.asarray(coords)[:, 0], np.asarray(coords)[:, 1]
     fig, ax = plt.subplots(figsize=(8, 4.6))
-    tc = ax.tricontourf(mtri.Triangulation(x, y), np.asarray(values), levels=24, cmap="jet")
+    # the colour scale stops at the 99th percentile: the footing's edge would take it all
+    top = float(np.percentile(values, 99))
+    tc = ax.tricontourf(mtri.Triangulation(x, y), np.asarray(values), levels=np.linspace(0, top, 25),
+                        cmap="jet", extend="max")
     for k, (name, mech) in enumerate(mechanisms):
         style = ("w--", "w:")[k % 2]
         ax.plot(*mech["outline"].T, style, lw=1.2, label=name)
@@ -146,7 +149,7 @@ def plot_footing_field(coords, values, mechanisms, half_width, png_path, label, 
     ax.set_title(title, fontsize=10)
     if mechanisms:
         ax.legend(fontsize=8, loc="lower right")
-    fig.colorbar(tc, ax=ax, label=label, shrink=0.8)
+    fig.colorbar(tc, ax=ax, label=f"{label} (scale to the 99th percentile)", shrink=0.8, format="%.2f")
     fig.tight_layout()
     fig.savefig(png_path, dpi=120)
     plt.close(fig)
