@@ -8,7 +8,7 @@ does to the full-DEM curve: differences below it are noise. Every run is a separ
 finished runs are not re-run.
 
 Writes docs/footing/fidelity.{csv,png}; runs go to runs/footing-fidelity/ (the full-DEM run is
-make footing's runs/footing when it is there; its wall time is then the sum of its steps').
+make footing's runs/footing when it is there). Wall times are the sums of the steps' own.
 """
 import argparse
 import os
@@ -96,7 +96,7 @@ def chart(rows, png):
     spread = next((r["l2_error"] for r in ok if r["variant"].startswith("spread")), None)
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.4))
     for ax, cost, label in ((axes[0], "dem_steps_share", "DEM steps / full-DEM run's"),
-                            (axes[1], "wall_s", "wall time (s), 2 cores")):
+                            (axes[1], "wall_s", "wall time of the steps (s), 2 cores")):
         for r in ok:
             style = dict(marker="s", color="tab:gray") if r["variant"].startswith("spread") else dict(marker="o", color="tab:blue")
             ax.scatter(r[cost], max(r["l2_error"], 1e-5), s=50, **style)
@@ -106,9 +106,11 @@ def chart(rows, png):
             ax.axvline(full["wall_s"], color="tab:red", lw=1, label="full DEM")
         else:
             ax.axvline(1.0, color="tab:red", lw=1, label="full DEM")
+        low = 0.5 * min(r["l2_error"] for r in ok)
         if spread:
-            ax.axhspan(1e-5, spread, color="tab:gray", alpha=0.15, label=f"chaotic spread ({100 * spread:.1f} %)")
+            ax.axhspan(low, spread, color="tab:gray", alpha=0.15, label=f"chaotic spread ({100 * spread:.2f} %)")
         ax.set_yscale("log")
+        ax.set_ylim(low, 2 * max(r["l2_error"] for r in ok))
         ax.set_xlabel(label)
         ax.set_ylabel("relative L2 error of the footing curve vs full DEM")
         ax.grid(alpha=0.3, which="both")

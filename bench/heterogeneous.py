@@ -1,10 +1,11 @@
 """Heterogeneous RVE fields on the reduced smooth biaxial case (make heterogeneous).
 
-cases/biaxial_smooth.toml on 4 x 8 elements (128 RVEs of 100 disks) to 10 %: a uniform field
+cases/biaxial_smooth.toml on 4 x 8 elements (128 RVEs of 100 disks) to 10 %, with up to 20 000
+relaxation steps (with the default 1000 the uniform run stopped at 8.3 %): a uniform field
 (every Gauss point the seed-1 packing) against three assignments of five packings of the same
 recipe (seeds 1-5, drawn per Gauss point by material.assignment_seed 1, 2, 3). Measured: the
-bands (count, inclination, where each crosses mid-height), the peak and the residual stress
-at the end. Every run is a separate process; finished runs are not re-run.
+bands (count, inclination, where each crosses mid-height) and the stress at the last strain
+every run reached, and each run's peak and final stress. Every run is a separate process; finished runs are not re-run.
 
 Writes docs/heterogeneous/{runs.csv, fields.png}; runs go to runs/heterogeneous/.
 """
@@ -14,12 +15,12 @@ import os
 
 import numpy as np
 
-from bench.speed_accuracy import _band_input, run_variant, write_csv
-from multiscale import analysis, plots
+from bench.speed_accuracy import run_variant, write_csv
+from multiscale import analysis, cases, plots
 from multiscale.plots import read_csv
 
 CASE = "cases/biaxial_smooth.toml"
-BASE = ["problem.nx=4", "problem.ny=8", "material.packing=rve/rve_100_s{seed}.yade.bin",
+BASE = ["problem.nx=4", "problem.ny=8", "material.packing=rve/rve_100_s{seed}.yade.bin", "material.max_relax_steps=20000",
         "output.fields_every=0", "output.checkpoint_every=0"]
 VARIANTS = {
     "uniform": ["material.packing_seeds=[1]"],
@@ -28,7 +29,8 @@ VARIANTS = {
     "assignment 3": ["material.packing_seeds=[1, 2, 3, 4, 5]", "material.assignment_seed=3"],
 }
 COLUMNS = ["variant", "overrides", "status", "wall_s", "dem_steps", "steps", "peak_kpa", "peak_axial_strain",
-           "final_kpa", "final_axial_strain", "bands", "band_inclinations_deg", "band_mid_height_x_mm"]
+           "final_kpa", "final_axial_strain", "compared_at", "kpa_at_compared", "bands", "band_inclinations_deg",
+           "band_mid_height_x_mm"]
 
 
 def mid_height_crossing(band, y_mid):
@@ -38,30 +40,44 @@ def mid_height_crossing(band, y_mid):
     return (band["offset"] - y_mid * math.cos(t)) / s if abs(s) > 1e-9 else float("nan")
 
 
+def band_input(run_dir, step):
+    """Gauss-point coordinates, accumulated deviatoric strain and element size at a saved step."""
+    g = analysis.load_gauss(run_dir, step)
+    case = cases.load(os.path.join(run_dir, "case.toml"))
+    return g["coordinates"], g["shear_strain"], case.problem.width / case.problem.nx
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--runs", default="runs/heterogeneous")
     ap.add_argument("--out", default="docs/heterogeneous")
     a = ap.parse_args(argv)
     os.makedirs(a.out, exist_ok=True)
-    rows, panels = [], []
+    runs = {}
     for name, overrides in VARIANTS.items():
-        out, status, wall = run_variant(name.replace(" ", "_"), overrides, a.runs, CASE, base=BASE)
-        print(f"{name:14s} {status:8s} {wall:7.1f} s", flush=True)
-        row = {"variant": name, "overrides": " ".join(overrides), "status": status, "wall_s": round(wall, 1)}
-        if os.path.isfile(os.path.join(out, "platen.csv")):
+        runs[name] = run_variant(name.replace(" ", "_"), overrides, a.runs, CASE, base=BASE)
+        print(f"{name:14s} {runs[name][1]:8s} {runs[name][2]:7.1f} s", flush=True)
+    # a run that stopped early is compared with the others at the last strain all of them reached
+    done = {n: analysis.platen_curve(r[0]) for n, r in runs.items() if os.path.isfile(os.path.join(r[0], "platen.csv"))}
+    common = min(float(e[-1]) for e, _ in done.values())
+    rows, panels = [], []
+    for name, (out, status, wall) in runs.items():
+        row = {"variant": name, "overrides": " ".join(VARIANTS[name]), "status": status, "wall_s": round(wall, 1)}
+        if name in done:
             rec = read_csv(os.path.join(out, "platen.csv"))
-            e, s = analysis.platen_curve(out)
-            coords, values, size = _band_input(out)
+            e, s = done[name]
+            k = int(np.flatnonzero(e <= common + 1e-12)[-1])  # the last step at or before the common strain
+            coords, values, size = band_input(out, k + 1)
             bands = analysis.shear_bands(coords, values, size)
             y_mid = 0.5 * (coords[:, 1].min() + coords[:, 1].max())
             row.update(dem_steps=int(np.sum(rec["dem_steps_total"])), steps=len(e),
                        peak_kpa=round(float(s.max()) / 1e3, 2), peak_axial_strain=round(float(e[np.argmax(s)]), 4),
-                       final_kpa=round(float(s[-1]) / 1e3, 2), final_axial_strain=round(float(e[-1]), 4), bands=len(bands),
+                       final_kpa=round(float(s[-1]) / 1e3, 2), final_axial_strain=round(float(e[-1]), 4),
+                       compared_at=round(float(e[k]), 5), kpa_at_compared=round(float(s[k]) / 1e3, 2), bands=len(bands),
                        band_inclinations_deg=" ".join(f"{analysis.inclination_from_horizontal(b['angle_deg']):.0f}"
                                                       for b in bands),
                        band_mid_height_x_mm=" ".join(f"{1e3 * mid_height_crossing(b, y_mid):.1f}" for b in bands))
-            panels.append((f"{name}: {row['final_kpa']:.0f} kPa at {100 * e[-1]:.0f} %",
+            panels.append((f"{name}: {row['kpa_at_compared']:.0f} kPa at {100 * e[k]:.1f} %",
                            analysis.cell_quads(coords), values, bands))
         rows.append(row)
     write_csv(os.path.join(a.out, "runs.csv"), COLUMNS, rows)

@@ -170,6 +170,7 @@ def boundary_points(mesh, name):
     msh = mesh.mesh
     fdim = msh.topology.dim - 1
     msh.topology.create_connectivity(fdim, 0)
+    msh.topology.create_connectivity(0, msh.topology.dim)  # compute_midpoints of vertices needs it (0.9)
     conn = msh.topology.connectivity(fdim, 0)
     facets = mesh.facets(name)
     verts = np.unique(np.concatenate([conn.links(f) for f in facets])) if len(facets) else np.zeros(0, np.int32)
