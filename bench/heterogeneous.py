@@ -4,7 +4,8 @@ cases/biaxial_smooth.toml on 4 x 8 elements (128 RVEs of 100 disks) to 10 %, wit
 relaxation steps (with the default 1000 the uniform run stopped at 8.3 %): a uniform field
 (every Gauss point the seed-1 packing) against three assignments of five packings of the same
 recipe (seeds 1-5, drawn per Gauss point by material.assignment_seed 1, 2, 3). Measured: the
-bands (count, inclination, where each crosses mid-height) and the stress at the last strain
+bands (count, inclination, direction, the height where each crosses the specimen's axis) and the
+stress at the last strain
 every run reached, and each run's peak and final stress. Every run is a separate process; finished runs are not re-run.
 
 Writes docs/heterogeneous/{runs.csv, fields.png}; runs go to runs/heterogeneous/.
@@ -30,14 +31,15 @@ VARIANTS = {
 }
 COLUMNS = ["variant", "overrides", "status", "wall_s", "dem_steps", "steps", "peak_kpa", "peak_axial_strain",
            "final_kpa", "final_axial_strain", "compared_at", "kpa_at_compared", "bands", "band_inclinations_deg",
-           "band_mid_height_x_mm"]
+           "band_directions_deg", "band_axis_height_mm"]
 
 
-def mid_height_crossing(band, y_mid):
-    """x where a band (analysis.shear_bands) crosses y = y_mid."""
+def axis_crossing(band, x_axis):
+    """Height where a band (analysis.shear_bands: points p with p . (-sin t, cos t) = offset)
+    crosses the specimen's vertical axis x = x_axis: where along the specimen the band sits."""
     t = math.radians(band["angle_deg"])
-    s = -math.sin(t)
-    return (band["offset"] - y_mid * math.cos(t)) / s if abs(s) > 1e-9 else float("nan")
+    c = math.cos(t)
+    return (band["offset"] + x_axis * math.sin(t)) / c if abs(c) > 1e-9 else float("nan")
 
 
 def band_input(run_dir, step):
@@ -69,14 +71,15 @@ def main(argv=None):
             k = int(np.flatnonzero(e <= common + 1e-12)[-1])  # the last step at or before the common strain
             coords, values, size = band_input(out, k + 1)
             bands = analysis.shear_bands(coords, values, size)
-            y_mid = 0.5 * (coords[:, 1].min() + coords[:, 1].max())
+            x_axis = 0.5 * (coords[:, 0].min() + coords[:, 0].max())
             row.update(dem_steps=int(np.sum(rec["dem_steps_total"])), steps=len(e),
                        peak_kpa=round(float(s.max()) / 1e3, 2), peak_axial_strain=round(float(e[np.argmax(s)]), 4),
                        final_kpa=round(float(s[-1]) / 1e3, 2), final_axial_strain=round(float(e[-1]), 4),
                        compared_at=round(float(e[k]), 5), kpa_at_compared=round(float(s[k]) / 1e3, 2), bands=len(bands),
                        band_inclinations_deg=" ".join(f"{analysis.inclination_from_horizontal(b['angle_deg']):.0f}"
                                                       for b in bands),
-                       band_mid_height_x_mm=" ".join(f"{1e3 * mid_height_crossing(b, y_mid):.1f}" for b in bands))
+                       band_directions_deg=" ".join(f"{b['angle_deg']:.0f}" for b in bands),  # from +x, 0..180
+                       band_axis_height_mm=" ".join(f"{1e3 * axis_crossing(b, x_axis):.1f}" for b in bands))
             panels.append((f"{name}: {row['kpa_at_compared']:.0f} kPa at {100 * e[k]:.1f} %",
                            analysis.cell_quads(coords), values, bands))
         rows.append(row)
