@@ -365,6 +365,10 @@ def _cross_check(case):
     if m.type == "rve" and bool(m.packing_seeds) != ("{seed}" in m.packing):
         raise CaseError("material.packing must hold \"{seed}\" exactly when material.packing_seeds is not empty "
                         f"(got packing {m.packing!r}, packing_seeds {list(m.packing_seeds)})")
+    if m.skip_strain_change > 0 and m.surrogate_ratio > 0:
+        # a point that comes back to its RVE inside a step has no previous answer to keep
+        raise CaseError("material.skip_strain_change and material.surrogate_ratio cannot both be on, got "
+                        f"{m.skip_strain_change:g} and {m.surrogate_ratio:g}")
     if case.material.skip_strain_change > 0 and case.material.trial_mode != "continue":
         raise CaseError("material.skip_strain_change must be 0 unless material.trial_mode is 'continue' "
                         f"(a rollback trial has no previous answer to keep), got {case.material.skip_strain_change:g}")

@@ -43,6 +43,8 @@ BASE = PROBLEM + MATERIAL  # the least a case names
 @pytest.mark.parametrize("text, message", [
     (BASE + "[newton]\nmax_iterations = 0\n", "newton.max_iterations must be an integer >= 1, got 0"),
     (BASE + "[newton]\nmax_iteration = 3\n", "unknown key newton.max_iteration"),
+    ('[problem]\ntype = "footing"\n[material]\ntype = "rve"\ntrial_mode = "continue"\n'
+     'skip_strain_change = 1e-5\nsurrogate_ratio = 0.3\n', "cannot both be on"),
     (BASE + "[solver]\nx = 1\n", "unknown section [solver]"),
     (PROBLEM + "nx = 4.0\n" + MATERIAL, "problem.nx must be an integer"),
     (PROBLEM + "width = \"wide\"\n" + MATERIAL, "problem.width must be a number"),
