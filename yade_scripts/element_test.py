@@ -68,7 +68,8 @@ def run(packing, out, target=0.1, confining=1e5, dem_steps_per_strain=1e5, every
     peak = min(rows, key=lambda r: r[1])
     final = rows[-1]
     summary = {
-        "packing": os.path.abspath(packing), "confining": confining, "dem_steps_per_strain": dem_steps_per_strain,
+        "packing": os.path.relpath(os.path.abspath(packing)),  # relative to the working directory (the project root)
+        "confining": confining, "dem_steps_per_strain": dem_steps_per_strain,
         "peak_axial_stress": peak[1], "peak_axial_strain": peak[0], "axial_stress_at_end": final[1],
         "axial_strain_at_end": final[0], "lateral_stress_mean": sum(r[2] for r in rows) / len(rows),
         "dem_steps": steps, "seconds": time.time() - t0, "yade_version": dem.YADE_VERSION,
