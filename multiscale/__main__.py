@@ -31,17 +31,22 @@ def _cmd_run(args):
         previous = os.path.join(out, "case.toml")
         if not os.path.isfile(previous):
             raise CaseError(f"--resume: {previous} not found")
-        changed = [k for k in cases.differences(case, cases.load(previous))
+        before = cases.load(previous)
+        diffs = cases.differences(case, before)
+        changed = [k for k in diffs
                    if not any(k == m or (m.endswith(".") and k.startswith(m)) for m in RESUME_MAY_CHANGE)]
         if changed:
             raise CaseError(f"--resume: the case differs from {previous} in {', '.join(changed)} "
                             f"(only {', '.join(RESUME_MAY_CHANGE)} may change)")
+        old, new = cases.to_dict(before), cases.to_dict(case)
+        diffs = {k: [d[k.split(".")[0]].get(k.split(".", 1)[1]) for d in (old, new)] for k in diffs}
     else:
         stem = os.path.splitext(os.path.basename(args.case))[0]
         out = args.out or os.path.join("runs", f"{stem}-{time.strftime('%Y%m%d-%H%M%S')}")
         if os.path.isdir(out) and os.listdir(out):
             raise CaseError(f"--out {out} exists and is not empty (use --resume {out} to continue it)")
-    run_case(case, out, resume=bool(args.resume))
+        diffs = {}
+    run_case(case, out, resume=bool(args.resume), changed=diffs)
     return 0
 
 

@@ -137,6 +137,10 @@ class Material:
     # "perturbation": measured on each trial state by three probes of probe_strain
     tangent: str = field(_s("kr", ("kr", "initial", "perturbation")))
     probe_strain: float = field(_f(1e-4, lo=0, hi=0.05, lo_open=True))
+    # "trial": a tangent per Newton trial; "step": the step's first trial's tangent is kept for
+    # the rest of the step (a modified Newton; with the perturbation tangent, one set of probes
+    # per step instead of per trial). Continue trials only.
+    tangent_refresh: str = field(_s("trial", ("trial", "step")))
     # mixed fidelity (docs/footing.md): a Gauss point whose stress ratio q/|p| is below this is answered
     # by a cheap model fitted to its own RVE, sigma = sigma_rve + a D_rve (strain since its RVE last ran),
     # with sigma_rve, D_rve the RVE's last answer and tangent and a its secant factor (the RVE's work
@@ -181,6 +185,11 @@ class Newton:
     # convergence past the peak, where plain corrections with that tangent make things worse)
     acceleration: str = field(_s("aitken", ("none", "aitken", "anderson")))
     anderson_depth: int = field(_i(5, lo=1))  # corrections Anderson mixing remembers
+    # "previous": a step's first iterate is the last converged increment scaled to this step's
+    # (a secant predictor: the first DEM pass then runs near the answer, not at the tangent's
+    # guess); "none": it starts from zero in the interior, and iteration 0 re-evaluates the
+    # converged state, which measures the noise floor the residual criterion widens by
+    predictor: str = field(_s("none", ("none", "previous")))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -372,6 +381,9 @@ def _cross_check(case):
     if case.material.skip_strain_change > 0 and case.material.trial_mode != "continue":
         raise CaseError("material.skip_strain_change must be 0 unless material.trial_mode is 'continue' "
                         f"(a rollback trial has no previous answer to keep), got {case.material.skip_strain_change:g}")
+    if case.material.tangent_refresh != "trial" and case.material.trial_mode != "continue":
+        raise CaseError("material.tangent_refresh must be 'trial' unless material.trial_mode is 'continue' "
+                        f"(a rollback trial starts afresh), got {case.material.tangent_refresh!r}")
     if case.loading.increment > case.loading.target:
         raise CaseError("loading.increment must be <= loading.target, got "
                         f"{case.loading.increment:g} > {case.loading.target:g}")

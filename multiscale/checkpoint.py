@@ -20,7 +20,8 @@ def save_checkpoint(directory, model, material, state):
     rec = {f"record_{k}": np.array([r[k] for r in state.records]) for k in keys}
     np.savez(os.path.join(tmp, "fem.npz"), coordinates=model.coordinates(), strain=state.strain,
              step=state.step, load=state.load, step_size=state.step_size, record_keys=np.array(keys, dtype=str),
-             residual=np.zeros(0) if state.residual is None else state.residual, **rec)
+             residual=np.zeros(0) if state.residual is None else state.residual,
+             last_du=np.zeros(0) if state.last_du is None else state.last_du, last_h=state.last_h, **rec)
     material.save_state(tmp)
     os.rename(tmp, final)
     for old in sorted(_complete_checkpoints(directory))[:-2]:
@@ -51,5 +52,7 @@ def load_checkpoint(path, model, material):
         state = State(strain=z["strain"].copy(), step_size=float(z["step_size"]), step=n,
                       load=float(z["load"]), records=records,
                       residual=z["residual"].copy() if z["residual"].size else None)
+        if "last_du" in z.files and z["last_du"].size:  # checkpoints before newton.predictor have none
+            state.last_du, state.last_h = z["last_du"].copy(), float(z["last_h"])
     material.load_state(path)
     return state

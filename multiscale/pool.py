@@ -2,7 +2,7 @@
 
 The pool listens on a loopback TCP port (or a given address), starts W worker
 processes (``python -m yade_scripts.rve_worker``) that connect back and prove
-the run's secret, gives each a contiguous block of RVEs, and then scatters one
+the run's secret, deals the RVEs out among them round-robin, and then scatters one
 batched request per worker and gathers the replies in Gauss-point order.
 It implements the material interface of ``multiscale.material``.
 """
@@ -30,15 +30,11 @@ class WorkerError(RuntimeError):
     """A worker died, timed out or reported an error."""
 
 
-def split_evenly(n_items, n_parts):
-    """Contiguous [start, stop) blocks, sizes differing by at most one."""
-    base, extra = divmod(n_items, n_parts)
-    bounds, start = [], 0
-    for w in range(n_parts):
-        stop = start + base + (1 if w < extra else 0)
-        bounds.append((start, stop))
-        start = stop
-    return bounds
+def deal(n_items, n_parts):
+    """The items of each part, dealt round-robin (item i to part i mod n_parts): the RVEs
+    that work hardest (in a shear band, under a footing) lie together in Gauss-point order,
+    and contiguous blocks gave one worker most of them."""
+    return [np.arange(w, n_items, n_parts) for w in range(n_parts)]
 
 
 def _group_alive(pgid):
@@ -62,7 +58,7 @@ def _project_root():
 class RvePool(Material):
     def __init__(self, packing, n_points, workers=None, dem_steps_per_strain=1e5, min_dem_steps=2,
                  trial_mode="rollback", max_unbalanced=0.02, max_relax_steps=1000, tangent="kr", probe_strain=1e-4, skip_below=0.0,
-                 surrogate_ratio=0.0, surrogate_refresh=1e-3, host="127.0.0.1",
+                 surrogate_ratio=0.0, surrogate_refresh=1e-3, tangent_refresh="trial", host="127.0.0.1",
                  start_timeout=120.0, python=None):
         """trial_mode "rollback": every trial starts from the committed state (exact);
         "continue": a trial within a load step continues the previous one, applying only
@@ -85,7 +81,9 @@ class RvePool(Material):
             dem_steps_per_strain=dem_steps_per_strain, min_dem_steps=min_dem_steps, trial_mode=trial_mode,
             max_unbalanced=max_unbalanced, max_relax_steps=max_relax_steps, tangent=tangent,
             probe_strain=probe_strain, skip_strain_change=skip_below, surrogate_ratio=surrogate_ratio,
-            surrogate_refresh=surrogate_refresh))
+            surrogate_refresh=surrogate_refresh, tangent_refresh=tangent_refresh))
+        if tangent_refresh != "trial" and trial_mode != "continue":
+            raise cases.CaseError("material.tangent_refresh must be 'trial' unless material.trial_mode is 'continue'")
         self.surrogate_ratio, self.surrogate_refresh = float(surrogate_ratio), float(surrogate_refresh)
         if skip_below > 0 and trial_mode != "continue":
             raise cases.CaseError("material.skip_strain_change must be 0 unless material.trial_mode is 'continue'")
@@ -110,13 +108,16 @@ class RvePool(Material):
             raise ValueError(f"workers must be >= 1, got {workers}")
         self.n_workers = min(int(workers), self.n_points)
         self.k, self.min_steps = float(dem_steps_per_strain), int(min_dem_steps)
-        self.blocks = split_evenly(self.n_points, self.n_workers)
+        self.parts = deal(self.n_points, self.n_workers)
+        self._order = np.concatenate(self.parts)  # Gauss point of each gathered row
         self.secret = protocol.new_secret()
         self.procs, self.chans, self.pids = [], [], []
         self.diagnostics = {}
         self.timing = dict.fromkeys(("dem_seconds", "trial_seconds", "discard_seconds", "fork_seconds",
                                      "wall_seconds", "commit_seconds"), 0.0)
-        self.timing.update(trials=0, commits=0, skipped=0)
+        # trial_seconds_max: the slowest worker's time summed over trials (the wait), beside
+        # trial_seconds summed over workers: their ratio over n_workers is the load balance
+        self.timing.update(trials=0, commits=0, skipped=0, trial_seconds_max=0.0)
         self._rid = 0
         self._closed = False
         self._trial = None
@@ -125,11 +126,11 @@ class RvePool(Material):
             self._start(host, start_timeout, python or sys.executable)
             stepping = {"dem_steps_per_strain": self.k, "min_dem_steps": self.min_steps,
                         "max_unbalanced": self.max_unbalanced, "max_relax_steps": self.max_relax_steps,
-                        "skip_below": self.skip_below,
+                        "skip_below": self.skip_below, "tangent_refresh": tangent_refresh,
                         "probe_strain": self.probe_strain if tangent == "perturbation" else 0.0}
-            reply = self._scatter("load", [(dict(stepping, paths=paths[a:b]), None) for a, b in self.blocks])
-            self.stress = np.concatenate([r[1]["stress"] for r in reply])
-            self.tangent = np.concatenate([r[1]["tangent"] for r in reply])
+            reply = self._gather(self._scatter("load", [(dict(stepping, paths=[paths[i] for i in part]), None)
+                                                        for part in self.parts]))
+            self.stress, self.tangent = reply["stress"], reply["tangent"]
             self.initial_tangent = self.tangent.copy()
             self._check_timestep(reply, paths)
             # mixed fidelity: each RVE's answer when it last ran, and the strain the cheap model
@@ -198,8 +199,18 @@ class RvePool(Material):
             lsock.close()
 
     def _describe(self, w):
-        a, b = self.blocks[w]
-        return f"RVE worker {w} (pid {self.pids[w]}, RVEs {a}..{b - 1})"
+        p = self.parts[w].tolist()
+        rves = ", ".join(map(str, p)) if len(p) <= 4 else f"{p[0]}, {p[1]}, ..., {p[-1]}"
+        return f"RVE worker {w} (pid {self.pids[w]}, RVEs {rves})"
+
+    def _gather(self, reply):
+        """Every array of the workers' replies, in Gauss-point order."""
+        out = {}
+        for k in reply[0][1]:
+            rows = np.concatenate([r[1][k] for r in reply])
+            out[k] = np.empty_like(rows)
+            out[k][self._order] = rows
+        return out
 
     def _scatter(self, op, requests):
         """Send one request per worker, then gather all replies (workers compute meanwhile)."""
@@ -229,8 +240,7 @@ class RvePool(Material):
         return replies
 
     def _check_timestep(self, reply, paths):
-        dt = np.concatenate([r[1]["dt"] for r in reply])
-        limit = np.concatenate([r[1]["dt_limit"] for r in reply])
+        dt, limit = reply["dt"], reply["dt_limit"]
         bad = np.flatnonzero(dt > limit)
         if bad.size:
             i = int(bad[0])
@@ -245,17 +255,18 @@ class RvePool(Material):
         head = {"continue": self.trial_mode == "continue" and not self._fresh}
         if self.surrogate_ratio > 0:
             send, guess = self._select(de)
-            reply = self._scatter("trial", [(head, {"dstrain": send[a:b], "active": self._dem[a:b]})
-                                            for a, b in self.blocks])
+            reply = self._scatter("trial", [(head, {"dstrain": send[p], "active": self._dem[p]})
+                                            for p in self.parts])
         else:
-            reply = self._scatter("trial", [(head, {"dstrain": de[a:b]}) for a, b in self.blocks])
+            reply = self._scatter("trial", [(head, {"dstrain": de[p]}) for p in self.parts])
         self._fresh = False
         wall = time.perf_counter() - t0
-        cat = {k: np.concatenate([r[1][k] for r in reply]) for k in reply[0][1]}
+        cat = self._gather(reply)
         self.diagnostics = {k: cat[k] for k in ("dem_steps", "unbalanced", "contacts")}
         for k in ("dem_seconds", "trial_seconds", "discard_seconds", "fork_seconds"):
             self.timing[k] += sum(r[0][k] for r in reply)
         self.timing["wall_seconds"] += wall
+        self.timing["trial_seconds_max"] += max(r[0]["trial_seconds"] for r in reply)
         self.timing["trials"] += 1
         self.timing["skipped"] += sum(r[0].get("skipped", 0) for r in reply)
         self._acc_steps += cat["dem_steps"]
@@ -332,7 +343,7 @@ class RvePool(Material):
 
     def micro_state(self):
         reply = self._scatter("state", [({}, None)] * self.n_workers)
-        out = {k: np.concatenate([r[1][k] for r in reply]) for k in reply[0][1]}
+        out = self._gather(reply)
         out["dem_steps"] = self.step_dem_steps  # of the committed step, every attempt and trial
         if self.surrogate_ratio > 0:
             out["surrogate"] = self.step_surrogate.astype(float)  # 1: answered by the cheap model
@@ -344,9 +355,8 @@ class RvePool(Material):
         for i, p in zip(indices, paths):
             if not 0 <= int(i) < self.n_points:
                 raise IndexError(f"RVE index {i} out of range 0..{self.n_points - 1}")
-            for w, (a, b) in enumerate(self.blocks):
-                if a <= i < b:
-                    per_worker[w].append([int(i) - a, os.path.abspath(p)])
+            w, local = divmod(int(i), self.n_workers)[::-1]  # dealt round-robin (deal)
+            per_worker[w].append([local, os.path.abspath(p)])
         self._scatter("save", [({"items": items}, None) for items in per_worker])
 
     def save_state(self, directory):
@@ -363,7 +373,7 @@ class RvePool(Material):
     def load_state(self, directory):
         """Replace every RVE by the packing a save_state wrote (resume from a checkpoint)."""
         paths = [os.path.join(directory, f"rve_{i:05d}.yade.bin") for i in range(self.n_points)]
-        self._scatter("load", [({"paths": paths[a:b], "replace": True}, None) for a, b in self.blocks])
+        self._scatter("load", [({"paths": [paths[i] for i in p], "replace": True}, None) for p in self.parts])
         # the tangent the run had, not eq. (1) re-evaluated at load, so a resume repeats the run
         self.stress = np.load(os.path.join(directory, "rve_stress.npy"))
         self.tangent = np.load(os.path.join(directory, "rve_tangent.npy"))

@@ -5,12 +5,16 @@
   micro_<case>.png         void ratio, coordination, fabric anisotropy at a Gauss point in and
                            out of the band; packing_<case>_{in,out}.png their final packings
   platen_curves.csv        the curves of Fig. 2 (small)
-  summary.json             peak and final stresses, bands and their predicted inclinations
+  summary.json             peak and final stresses, bands and their predicted inclinations, and
+                           per case what the run cost: wall time, DEM passes, Newton iterations,
+                           carried steps, cut-backs, resumes
+  <case>/                  the run's platen.csv, resolved case.toml and run_summary.json
 """
 import csv
 import json
 import math
 import os
+import shutil
 import subprocess
 import sys
 
@@ -26,21 +30,52 @@ def _final_checkpoint(run_dir):
     return os.path.join(d, steps[-1]) if steps else None
 
 
+def dem_passes(run_dir, n_points, dem_steps):
+    """DEM steps in units of one pass: every RVE once through a nominal load step (k x increment
+    strained steps and the one at rest), from the run's case.toml."""
+    case = cases.load(os.path.join(run_dir, "case.toml"))
+    per_rve = math.ceil(case.material.dem_steps_per_strain * case.loading.increment) + 1
+    return np.asarray(dem_steps, dtype=float) / (n_points * per_rve)
+
+
+def run_record(run_dir, n_points):
+    """What a reader needs to trust a run, from its record file and run_summary.json."""
+    rec = plots.read_csv(os.path.join(run_dir, "platen.csv"))
+    s = -rec["platen_stress"]
+    peak = int(np.argmax(s))
+    passes = dem_passes(run_dir, n_points, rec["dem_steps_total"])
+    path = os.path.join(run_dir, "run_summary.json")
+    extra = json.load(open(path)) if os.path.isfile(path) else {}
+    segs = extra.get("segments", [])
+    out = {
+        "wall_time_s": float(np.sum(rec["wall_time_s"])), "dem_steps_total": int(np.sum(rec["dem_steps_total"])),
+        "dem_passes_per_step": float(np.mean(passes)), "dem_passes_per_step_max": float(np.max(passes)),
+        "newton_iterations_mean": float(np.mean(rec["newton_iterations"])),
+        "newton_iterations_pre_peak": float(np.mean(rec["newton_iterations"][:peak + 1])),
+        "newton_iterations_post_peak": float(np.mean(rec["newton_iterations"][peak + 1:])) if peak + 1 < len(s) else 0.0,
+        "newton_iterations_max": int(np.max(rec["newton_iterations"])),
+        "carried_steps": int(np.nansum(rec["carried"])) if "carried" in rec else 0,
+        "cutbacks_total": int(np.sum(rec["cutbacks"])),
+        "residual_max": float(np.nanmax(rec["residual"])), "residual_median": float(np.nanmedian(rec["residual"])),
+        "residual_median_post_peak": float(np.nanmedian(rec["residual"][peak + 1:])) if peak + 1 < len(s) else 0.0,
+        "resumes": len(extra.get("resumes", [])), "resume_changes": extra.get("resumes", []),
+    }
+    if segs:
+        out["load_balance"] = [round(g["load_balance"], 3) for g in segs if "load_balance" in g]
+        names = {"run": "run_seconds", "waiting_for_rve_trials": "wall_seconds", "commits": "commit_seconds",
+                 "output": "output_seconds", "dem_stepping_summed_over_workers": "dem_seconds"}
+        out["time_split_s"] = {n: round(sum(g.get(k, 0.0) for g in segs), 1) for n, k in names.items()}
+    return out
+
+
 def case_summary(run_dir, nx, width):
     e, s = analysis.platen_curve(run_dir)
     g = analysis.load_gauss(run_dir)
     bands = analysis.shear_bands(g["coordinates"], g["shear_strain"], width / nx)
-    rec = plots.read_csv(os.path.join(run_dir, "platen.csv"))
     return {
         "run": run_dir, "steps": int(len(e)), "final_axial_strain": float(e[-1]),
         "peak_stress": float(s.max()), "peak_axial_strain": float(e[np.argmax(s)]),
-        "final_stress": float(s[-1]),
-        "newton_iterations_mean": float(np.mean(rec["newton_iterations"])),
-        "newton_iterations_max": int(np.max(rec["newton_iterations"])),
-        "cutbacks_total": int(np.sum(rec["cutbacks"])), "wall_time_s": float(np.sum(rec["wall_time_s"])),
-        "carried_steps": int(np.nansum(rec["carried"])) if "carried" in rec else 0,
-        "residual_max": float(np.nanmax(rec["residual"])),
-        "dem_steps_total": int(np.sum(rec["dem_steps_total"])),
+        "final_stress": float(s[-1]), **run_record(run_dir, len(g["shear_strain"])),
         "bands": [dict(b, inclination_deg=analysis.inclination_from_horizontal(b["angle_deg"])) for b in bands],
         "shear_strain_max": float(g["shear_strain"].max()), "gauss": g,
     }
@@ -69,6 +104,11 @@ def paper_figures(smooth, rough, element, out, nx=8, width=0.05):
     os.makedirs(out, exist_ok=True)
     runs = {k: v for k, v in (("smooth", smooth), ("rough", rough)) if v and os.path.isfile(os.path.join(v, "platen.csv"))}
     summary = {name: case_summary(d, nx, width) for name, d in runs.items()}
+    for name, d in runs.items():  # the small per-run files, committed beside the figures
+        os.makedirs(os.path.join(out, name), exist_ok=True)
+        for f in ("platen.csv", "case.toml", "run_summary.json"):
+            if os.path.isfile(os.path.join(d, f)):
+                shutil.copyfile(os.path.join(d, f), os.path.join(out, name, f))
     curves = [(f"FEMxDEM, {n} platens", *analysis.platen_curve(d)) for n, d in runs.items()]
     el_csv = os.path.join(element, "element_test.csv") if element else None
     if el_csv and os.path.isfile(el_csv):

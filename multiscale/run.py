@@ -1,5 +1,6 @@
 """Build a problem, its FEM model and its material from a case, and run it into a folder.
 What the CLI and the tests call; nothing here parses arguments."""
+import json
 import logging
 import os
 import time
@@ -47,7 +48,7 @@ def build_material(case, problem, n_points):
                        min_dem_steps=m.min_dem_steps, trial_mode=m.trial_mode, max_unbalanced=m.max_unbalanced,
                        max_relax_steps=m.max_relax_steps, tangent=m.tangent, probe_strain=m.probe_strain,
                        skip_below=m.skip_strain_change, surrogate_ratio=m.surrogate_ratio,
-                       surrogate_refresh=m.surrogate_refresh)
+                       surrogate_refresh=m.surrogate_refresh, tangent_refresh=m.tangent_refresh)
     except ValueError as exc:  # e.g. a packing whose time step is unstable
         raise CaseError(f"material.packing: {exc}") from exc
     log.info("RVE pool: %d RVEs on %d workers (process groups %s)", n_points, pool.n_workers,
@@ -71,9 +72,11 @@ def packing_paths(m, n_points):
     return paths
 
 
-def run_case(case, out_dir, resume=False, material=None, console=True):
+def run_case(case, out_dir, resume=False, material=None, console=True, changed=None):
     """Run (or, with resume, continue from out_dir/checkpoint) a case into out_dir; returns the
-    final solver.State. A material passed in is used instead of build_material and not closed."""
+    final solver.State. A material passed in is used instead of build_material and not closed.
+    changed: on resume, {key: [before, now]} of the case values the resume changed (recorded in
+    run_summary.json's "resumes")."""
     from multiscale.output import RunOutput, remove_logging, setup_logging
     os.makedirs(out_dir, exist_ok=True)
     handlers = setup_logging(out_dir, console)
@@ -91,30 +94,76 @@ def run_case(case, out_dir, resume=False, material=None, console=True):
                 raise CaseError(f"--resume: no checkpoint in {checkpoint_dir}")
             state = checkpoint.load_checkpoint(path, model, material)
             log.info("resuming from %s (step %d, %s %.5f)", path, state.step, problem.load_name, state.load)
+            _record_resume(out_dir, state.step, changed or {})
         output = RunOutput(out_dir, case, cases.to_toml(case), problem, model, None if state is None else state.step)
         lo = case.loading
         log.info("run %s: %s; %d Gauss points, increment %g, target %g of %s", out_dir, problem.describe(),
                  model.n_points, lo.increment, lo.target, problem.load_name)
-        started, output_seconds = time.perf_counter(), [0.0]
+        started, output_seconds, final = time.perf_counter(), [0.0], [state]
 
         def on_step(*args):
             t = time.perf_counter()
             output.write_step(*args)
             output_seconds[0] += time.perf_counter() - t
 
+        def on_step_all(model_, material_, state_, *rest):
+            final[0] = state_
+            on_step(model_, material_, state_, *rest)
+
         try:
             return solver.run(problem, model, material, case.newton, lo.increment, target=lo.target,
-                              n_steps=lo.steps or None, state=state, on_step=on_step,
+                              n_steps=lo.steps or None, state=state, on_step=on_step_all,
                               on_iteration=output.log_iteration, checkpoint_dir=checkpoint_dir,
                               checkpoint_every=case.output.checkpoint_every)
         finally:
-            _log_time_split(material, time.perf_counter() - started, output_seconds[0])
+            total = time.perf_counter() - started
+            _log_time_split(material, total, output_seconds[0])
+            _write_run_summary(out_dir, material, total, output_seconds[0], final[0])
     finally:
         if output is not None:
             output.close()
         if own_material and material is not None:
             material.close()
         remove_logging(handlers)
+
+
+SUMMARY = "run_summary.json"
+
+
+def _read_summary(out_dir):
+    path = os.path.join(out_dir, SUMMARY)
+    if os.path.isfile(path):
+        with open(path) as f:
+            return json.load(f)
+    return {}
+
+
+def _write_json(path, data):
+    tmp = path + ".tmp"
+    with open(tmp, "w") as f:
+        json.dump(data, f, indent=1, sort_keys=True)
+    os.replace(tmp, path)
+
+
+def _record_resume(out_dir, step, changed):
+    summary = _read_summary(out_dir)
+    summary.setdefault("resumes", []).append({"from_step": int(step), "changed": changed})
+    _write_json(os.path.join(out_dir, SUMMARY), summary)
+
+
+def _write_run_summary(out_dir, material, total, output_seconds, state):
+    """run_summary.json: the time split of each segment of the run (a resume starts a new one) and
+    every resume with what it changed; the per-step numbers are in the record file."""
+    summary = _read_summary(out_dir)
+    summary.setdefault("resumes", [])
+    seg = {"run_seconds": total, "output_seconds": output_seconds, "last_step": 0 if state is None else state.step}
+    t = getattr(material, "timing", None)
+    if t:
+        seg.update(t, workers=material.n_workers)  # wall_seconds: the driver waiting for RVE trials
+        if t["trial_seconds_max"] > 0:  # 1: every worker busy while the slowest ran
+            seg["load_balance"] = t["trial_seconds"] / (material.n_workers * t["trial_seconds_max"])
+    summary.setdefault("segments", []).append(seg)
+    _write_json(os.path.join(out_dir, SUMMARY), summary)
 
 
 def _log_time_split(material, total, output_seconds):

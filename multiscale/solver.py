@@ -47,6 +47,8 @@ class State:
     load: float = 0.0             # the load parameter: sum of converged increments
     records: list = dataclasses.field(default_factory=list)
     residual: np.ndarray = None   # free residual vector of the last accepted iterate
+    last_du: np.ndarray = None    # the last converged displacement increment (dof vector) ...
+    last_h: float = 0.0           # ... and its load-parameter increment: newton.predictor's source
 
     @classmethod
     def initial(cls, n_points, step_size):
@@ -150,7 +152,7 @@ def acceleration(settings):
 # ---------------------------------------------------------------- one load step
 
 def newton_step(model, material, increment, settings, on_iteration=None, step=0, attempt=0, nominal=None,
-                previous=None, load=0.0):
+                previous=None, load=0.0, predictor=None):
     """Try one load step of load-parameter increment ``increment`` from the converged state
     ``load``; returns a StepResult. On success model.du holds the increment and the
     material's last trial is the converged state (not yet committed).
@@ -160,9 +162,12 @@ def newton_step(model, material, increment, settings, on_iteration=None, step=0,
     and measured against a cut-back's tiny increment even a balanced state would never pass.
     The noise floor is the change of the free residual between the last accepted iterate
     (``previous``) and the same state re-evaluated at iteration 0: what re-running the DEM
-    alone does; the imbalance a step accepted is not part of it, so it cannot ratchet up."""
+    alone does; the imbalance a step accepted is not part of it, so it cannot ratchet up.
+    With ``predictor`` (a dof vector: newton.predictor) the first iterate is that vector, the
+    first evaluation is a real trial that may already be accepted, and no floor is measured."""
     material.rollback()
-    model.du.x.array[:] = 0.0
+    predicted = predictor is not None
+    model.du.x.array[:] = predictor if predicted else 0.0
     model.set_load(increment, load + increment)
     dem_steps, reference, res, floor = 0, None, np.inf, 0.0
     accel = acceleration(settings)
@@ -191,25 +196,25 @@ def newton_step(model, material, increment, settings, on_iteration=None, step=0,
             on_iteration(step, attempt, it, res, du_rel)
         if not np.all(np.isfinite(delta)):
             return failed(it, "linear solve gave NaN/inf")
-        if it == 0:
+        if it == 0 and not predicted:
             # the converged state re-evaluated before the load moves: how far its residual
             # moved is the material's noise here (DEM trials of nearly equal increments differ)
             same = previous is not None and previous.shape == model.free_residual.shape
             floor = np.linalg.norm(model.free_residual - previous) / f_int if same and f_int > 0 else 0.0
         # du is the state the material was evaluated at; accept it when the criterion does
         # (no extra DEM evaluation)
-        balanced, carried = accepts(settings, it, res, du_rel, floor, carry_from)
+        balanced, carried = accepts(settings, it + predicted, res, du_rel, floor, carry_from + predicted)
         if balanced or carried:
             return StepResult(True, it + 1, res, dem_steps, carried=carried, stress=stress, floor=floor,
                               residual_vector=model.free_residual.copy())
-        # Iteration 0 is in balance before the load moves; the first residual after the
-        # prescribed increment is the reference for divergence.
-        if it == 1:
+        # Iteration 0 is in balance before the load moves (unless predicted); the first residual
+        # after the prescribed increment is the reference for divergence.
+        if it == 1 - predicted:
             reference = max(res, 1e-300)
-        elif it > 1 and res > settings.divergence_factor * reference:
+        elif it > 1 - predicted and res > settings.divergence_factor * reference:
             return failed(it, f"residual diverged ({res:.3e} > {settings.divergence_factor:g} x {reference:.3e})")
         x = model.du.x.array
-        x[:] = x - delta if it == 0 else accel.next_iterate(x, delta)
+        x[:] = x - delta if it == 0 and not predicted else accel.next_iterate(x, delta)
     return failed(settings.max_iterations - 1,
                   f"no convergence in {settings.max_iterations} iterations (residual {res:.3e})")
 
@@ -244,8 +249,11 @@ def run(problem, model, material, settings, increment, target=None, n_steps=None
             h = min(h, target - state.load)
         cutbacks, dem_steps = 0, 0
         while True:
+            guess = None
+            if settings.predictor == "previous" and state.last_du is not None and state.last_h > 0:
+                guess = state.last_du * (h / state.last_h)
             result = newton_step(model, material, h, settings, on_iteration, step, cutbacks, nominal=increment,
-                                 previous=state.residual, load=state.load)
+                                 previous=state.residual, load=state.load, predictor=guess)
             dem_steps += result.dem_steps
             if result.converged:
                 break
@@ -268,6 +276,7 @@ def run(problem, model, material, settings, increment, target=None, n_steps=None
         material.commit()
         state.residual = result.residual_vector
         state.strain = state.strain + model.strain_increment()
+        state.last_du, state.last_h = model.du.x.array.copy(), h
         model.move_mesh()
         state.step = step
         state.load += h

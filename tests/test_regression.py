@@ -36,3 +36,11 @@ def test_reduced_case_matches_stored_curve(tmp_path):
     assert departure.max() <= max(ref["tolerance"], 0.005), (departure.max(), ref["tolerance"])
     # and the curve has the shape of dense sand: a rise from the confinement to a clear peak
     assert s.max() > 2.2e5 and s[0] > 1.05e5
+
+
+def test_readme_states_the_stored_tolerances():
+    ref = json.load(open(DATA))
+    text = " ".join(open(os.path.join(ROOT, "README.md")).read().split())
+    stated = (f"{100 * ref['early_tolerance']:.2f} % over the first 1 % of strain, "
+              f"{100 * ref['tolerance']:.2f} % over the whole curve")
+    assert stated in text, stated

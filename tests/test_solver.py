@@ -1,5 +1,6 @@
 """Load stepping: resume equals an uninterrupted run; failed steps are cut back, logged, never accepted."""
 import csv
+import json
 import os
 import shutil
 
@@ -65,13 +66,14 @@ class NanFirst(Delegating):
         return s, D
 
 
-def test_resume_equals_an_uninterrupted_run(tmp_path):
-    case = tiny("loading.target=0.005", "output.checkpoint_every=2")
+@pytest.mark.parametrize("predictor", ["none", "previous"])
+def test_resume_equals_an_uninterrupted_run(tmp_path, predictor):
+    case = tiny("loading.target=0.005", "output.checkpoint_every=2", f"newton.predictor={predictor}")
     full, part = str(tmp_path / "full"), str(tmp_path / "part")
     run_case(case, full, console=False)
     # Interrupted after step 3: its last complete checkpoint is step 2, rows 1-3 are on disk.
-    run_case(tiny("loading.target=0.005", "output.checkpoint_every=2", "loading.steps=3"),
-             part, console=False)
+    run_case(tiny("loading.target=0.005", "output.checkpoint_every=2", "loading.steps=3",
+                  f"newton.predictor={predictor}"), part, console=False)
     shutil.rmtree(os.path.join(part, "checkpoint", "step_000003"))
     os.makedirs(os.path.join(part, "checkpoint", ".tmp_step_000004"))  # a half-written checkpoint
     assert checkpoint.latest_checkpoint(os.path.join(part, "checkpoint")).endswith("step_000002")
@@ -179,6 +181,10 @@ def test_cli_run_and_resume_with_longer_target(tmp_path):
     assert main(["run", TINY, "--resume", out, "--set", "loading.target=0.003"]) == 0
     assert [r["step"] for r in platen_rows(out)] == ["1", "2", "3"]
     assert cases.load(os.path.join(out, "case.toml")).loading.target == 0.003
+    with open(os.path.join(out, "run_summary.json")) as f:
+        summary = json.load(f)
+    assert summary["resumes"] == [{"from_step": 2, "changed": {"loading.target": [0.002, 0.003]}}]
+    assert [g["last_step"] for g in summary["segments"]] == [2, 3]
 
 
 def test_shear_strain_measure():
@@ -241,6 +247,25 @@ def test_aitken_and_anderson_cut_iterations_for_a_too_stiff_tangent():
         assert state.step == 2
     assert max(iterations["aitken"]) < 0.5 * min(iterations["none"]), iterations
     assert max(iterations["anderson"]) < 0.5 * min(iterations["none"]), iterations
+
+
+def test_predictor_starts_from_the_last_increment_and_lands_on_the_same_solution():
+    iterations, records = {}, {}
+    for p in ("none", "previous"):
+        case = tiny("loading.target=0.004", f"newton.predictor={p}", "newton.acceleration=none",
+                    "newton.residual_rtol=1e-8", "newton.displacement_rtol=1e-8", "newton.max_iterations=60")
+        problem, model = build_problem(case)
+        state = solver.run(problem, model, StiffTangent(model.n_points, case.problem.confining_pressure),
+                           case.newton, 1e-3, target=0.004)
+        iterations[p] = [r["newton_iterations"] for r in state.records]
+        records[p] = state.records
+    # step 1 has no previous increment; later steps start next to their answer (only the updated
+    # geometry differs), so the too-stiff tangent has little left to correct
+    assert iterations["previous"][0] == iterations["none"][0]
+    assert max(iterations["previous"][1:]) < 0.7 * min(iterations["none"][1:]), iterations
+    for a, b in zip(records["none"], records["previous"]):
+        assert b["platen_stress"] == pytest.approx(a["platen_stress"], rel=1e-6)
+    assert [r["noise_floor"] for r in records["previous"][1:]] == [0.0] * 3  # not measured when predicted
 
 
 def test_displacement_criterion_accepts_a_still_iterate_under_the_cap_only():

@@ -169,10 +169,29 @@ def test_perturbation_tangent_leaves_the_trial_state_untouched(rve60):
     assert np.all(np.diagonal(larger, axis1=1, axis2=2) < np.diagonal(elastic, axis1=1, axis2=2))
 
 
+def test_tangent_refresh_step_keeps_the_first_trials_tangent(rve60):
+    de = np.tile(STEP, (2, 1))
+    tangents = {}
+    for refresh in ("trial", "step"):
+        with RvePool(rve60, 2, workers=1, trial_mode="continue", tangent_refresh=refresh) as pool:
+            _, t1 = pool.evaluate(de)
+            s2, t2 = pool.evaluate(1.5 * de)  # a continued trial
+            pool.rollback()
+            _, t3 = pool.evaluate(de)  # a new step: a new tangent
+            tangents[refresh] = (t1, s2, t2, t3)
+    t1, s2, t2, t3 = tangents["step"]
+    np.testing.assert_array_equal(t2, t1)
+    np.testing.assert_array_equal(t3, tangents["trial"][0])
+    assert not np.array_equal(tangents["trial"][2], t1)  # refreshed per trial it moves
+    np.testing.assert_array_equal(s2, tangents["trial"][1])  # the stresses do not depend on it
+    with pytest.raises(cases.CaseError, match="material.tangent_refresh must be 'trial' unless"):
+        RvePool(rve60, 1, workers=1, trial_mode="rollback", tangent_refresh="step")
+
+
 def test_one_and_two_workers_agree(rve60):
     de = np.array([[0.0, -1e-3, 0.0], [2e-4, -8e-4, 1e-4], [0.0, -5e-4, -3e-4], [1e-4, 1e-4, 0.0]])
     results = []
-    for w in (1, 2):
+    for w in (1, 3):  # RVEs dealt round-robin: 3 workers hold 2, 1 and 1
         with RvePool(rve60, 4, workers=w) as pool:
             s, t = pool.evaluate(de)
             pool.commit()
@@ -223,7 +242,7 @@ def test_no_orphans_on_exception_and_dead_worker_is_named(rve60):
     with RvePool(rve60, 4, workers=2) as pool:
         groups = [p.pid for p in pool.procs]
         os.killpg(pool.procs[1].pid, signal.SIGKILL)
-        with pytest.raises(WorkerError, match=r"RVE worker 1 \(pid \d+, RVEs 2\.\.3\) died"):
+        with pytest.raises(WorkerError, match=r"RVE worker 1 \(pid \d+, RVEs 1, 3\) died"):
             pool.evaluate(np.tile(STEP, (4, 1)))
     assert alive_groups(groups) == set()
 

@@ -78,6 +78,7 @@ class Worker:
         self.max_relax = 0            # ... for at most this many extra DEM steps
         self.skip_below = 0.0         # continue trials: an RVE whose change is this small keeps its answer
         self.probe = 0.0              # > 0: finite-difference tangent with probes of this strain
+        self.refresh = "trial"        # "step": a continued trial keeps the first trial's tangent
         self.child = None         # (pid, command fd, result fd) of the pending trial
 
     # --- RVE operations (run in the process that holds the scenes) ---
@@ -114,8 +115,9 @@ class Worker:
         k, m = h.get("dem_steps_per_strain", self.k), h.get("min_dem_steps", self.min_steps)
         u, r = h.get("max_unbalanced", self.max_unbalanced), h.get("max_relax_steps", self.max_relax)
         skip, probe = h.get("skip_below", self.skip_below), h.get("probe_strain", self.probe)
+        refresh = h.get("tangent_refresh", self.refresh)
         values = {"dem_steps_per_strain": k, "min_dem_steps": m, "max_unbalanced": u, "max_relax_steps": r,
-                  "skip_strain_change": skip}
+                  "skip_strain_change": skip, "tangent_refresh": refresh}
         if probe != 0:  # 0: no probes (not the perturbation tangent)
             values["probe_strain"] = probe
         try:  # the one validator of these values (a driver sends them checked already)
@@ -123,7 +125,7 @@ class Worker:
         except cases.CaseError as exc:
             raise RequestError(str(exc)) from None
         self.k, self.min_steps, self.max_unbalanced, self.max_relax = float(k), m, float(u), r
-        self.skip_below, self.probe = float(skip), float(probe)
+        self.skip_below, self.probe, self.refresh = float(skip), float(probe), refresh
 
     def _check_strain(self, arrays):
         de = arrays.get("dstrain")
@@ -174,12 +176,13 @@ class Worker:
             tangent[:, :, c] = (msg[1]["stress"] - base) / (sign[:, c:c + 1] * self.probe)
         return tangent, steps
 
-    def _compute_trial(self, de, previous=None, direction=None, active=None):
+    def _compute_trial(self, de, previous=None, direction=None, active=None, tangent=None):
         """Apply de[j] to every RVE j; with ``previous`` (the last trial's output), an RVE
         whose de[j] is within skip_below of zero is not stepped and keeps its previous answer.
         An RVE outside ``active`` (default all) is not stepped and answers NaN: the driver
         answers for it with a cheap model (material.surrogate_ratio).
         ``direction`` (the trial's whole increment, default de) signs the tangent probes.
+        ``tangent`` (m, 3, 3): answer with it instead of a new one (tangent_refresh "step").
         Returns (head, out, stepped) with stepped the mask of RVEs that were run."""
         direction = de if direction is None else direction
         m = len(self.scenes)
@@ -214,7 +217,9 @@ class Worker:
             dem_time += time.perf_counter() - t
             out["stress"][j], out["tangent"][j] = dem.stress_and_tangent_yade()
             out["contacts"][j] = O.interactions.countReal()
-        if self.probe > 0 and stepped.any():
+        if tangent is not None:
+            out["tangent"][:] = tangent
+        elif self.probe > 0 and stepped.any():
             t = time.perf_counter()
             out["tangent"][stepped], probe_steps = self._probe_tangent(np.flatnonzero(stepped), direction)
             out["dem_steps"][stepped] += probe_steps
@@ -264,10 +269,13 @@ class Worker:
 
     def _child_loop(self, de, active, cmd_r, res_w):
         """Body of a trial child: compute, report, then wait for commit, another trial or the end."""
-        applied, out = np.zeros_like(de), None
+        applied, out, first = np.zeros_like(de), None, None
         while True:
             try:
-                head, out, stepped = self._compute_trial(de - applied, out, direction=de, active=active)
+                head, out, stepped = self._compute_trial(de - applied, out, direction=de, active=active,
+                                                         tangent=first)
+                if self.refresh == "step" and first is None:
+                    first = out["tangent"].copy()
                 # a skipped RVE's change is not applied: it adds up until it is worth a run
                 applied[stepped] = de[stepped]
             except Exception as exc:  # reported to the driver by the parent

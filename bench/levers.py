@@ -1,0 +1,70 @@
+"""The paper cases' speed levers, one at a time, on a reduced case (python -m bench.levers).
+
+The smooth paper case (cases/biaxial_smooth.toml, 400-disk RVEs, k = 1e5, 1e-3 per step) on
+2 x 4 elements (32 RVEs) to 10 %: each variant changes the committed settings by the overrides
+below. Cost: DEM passes per step (one pass = every RVE once through a nominal step) and Newton
+iterations; accuracy: relative L2 distance of the platen curve from the variant named "reference".
+Writes docs/speed_accuracy/levers.csv. Each variant's folder under runs/levers is reused if done
+(delete it to re-run). Wall times are only comparable between variants run alone on the machine.
+"""
+import argparse
+import os
+
+import numpy as np
+
+from bench.speed_accuracy import run_variant, write_csv
+from multiscale import analysis, report
+
+BASE = ["problem.nx=2", "problem.ny=4"]
+PREDICT = ["newton.predictor=previous"]
+STEP_TANGENT = ["material.tangent=perturbation", "material.tangent_refresh=step"]
+# before: the paper cases' settings before the levers; pstep: the perturbation tangent probed
+# once per step (material.tangent_refresh = "step")
+VARIANTS = {
+    "before": [],
+    "predictor": PREDICT,
+    "predictor_pstep": PREDICT + STEP_TANGENT,
+    "predictor_pstep_residual": PREDICT + STEP_TANGENT + ["newton.criterion=residual", "newton.residual_cap=0.1"],
+    "reference": ["material.trial_mode=rollback", "material.tangent=perturbation", "loading.increment=5e-4",
+                  "newton.displacement_rtol=5e-3", "newton.carry_after=16"],
+}
+COLUMNS = ["variant", "overrides", "status", "wall_s", "steps", "dem_passes_per_step", "newton_iterations_mean",
+           "newton_iterations_post_peak", "carried_steps", "cutbacks", "residual_median_post_peak", "residual_max",
+           "peak_kpa", "stress_at_10pc_kpa", "l2_vs_reference", "peak_vs_reference"]
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--out", default="runs/levers")
+    ap.add_argument("--only", action="append", help="run only these variants (by name)")
+    ap.add_argument("--csv", default="docs/speed_accuracy/levers.csv")
+    a = ap.parse_args(argv)
+    names = a.only or list(VARIANTS)
+    runs = {n: run_variant(n, VARIANTS[n], a.out, "cases/biaxial_smooth.toml", base=BASE) for n in names}
+    done = {n: r for n, r in runs.items() if r[1] == "ok"}
+    ref = done.get("reference")
+    ref_curve = analysis.platen_curve(ref[0]) if ref else None
+    rows = []
+    for n, (folder, status, wall) in runs.items():
+        row = {"variant": n, "overrides": " ".join(VARIANTS[n]), "status": status, "wall_s": round(wall, 1)}
+        if os.path.isfile(os.path.join(folder, "platen.csv")):
+            e, s = analysis.platen_curve(folder)
+            r = report.run_record(folder, 32)
+            row.update(steps=len(e), dem_passes_per_step=round(r["dem_passes_per_step"], 3),
+                       newton_iterations_mean=round(r["newton_iterations_mean"], 2),
+                       newton_iterations_post_peak=round(r["newton_iterations_post_peak"], 2),
+                       carried_steps=r["carried_steps"], cutbacks=r["cutbacks_total"],
+                       residual_median_post_peak=f"{r['residual_median_post_peak']:.3g}",
+                       residual_max=f"{r['residual_max']:.3g}", peak_kpa=round(s.max() / 1e3, 1),
+                       stress_at_10pc_kpa=round(float(np.interp(0.1, e, s)) / 1e3, 1))
+            if ref_curve is not None and n != "reference":
+                err = analysis.curve_errors(ref_curve, (e, s))
+                row["l2_vs_reference"], row["peak_vs_reference"] = round(err["l2"], 4), round(err["peak"], 4)
+        rows.append(row)
+        print(", ".join(f"{k} {row.get(k, '')}" for k in COLUMNS))
+    os.makedirs(os.path.dirname(a.csv), exist_ok=True)
+    write_csv(a.csv, COLUMNS, rows)
+
+
+if __name__ == "__main__":
+    main()
