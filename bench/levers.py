@@ -16,15 +16,16 @@ from bench.speed_accuracy import run_variant, write_csv
 from multiscale import analysis, report
 
 BASE = ["problem.nx=2", "problem.ny=4"]
-PREDICT = ["newton.predictor=previous"]
 STEP_TANGENT = ["material.tangent=perturbation", "material.tangent_refresh=step"]
-# before: the paper cases' settings before the levers; pstep: the perturbation tangent probed
-# once per step (material.tangent_refresh = "step")
+# before: the paper cases' settings before the levers (no predictor; 1000 relaxation steps at
+# most, a limit no RVE of these runs reached); predictor: the committed settings;
+# pstep: the perturbation tangent probed once per step (material.tangent_refresh = "step")
+RELAX = ["material.max_relax_steps=1000"]
 VARIANTS = {
-    "before": [],
-    "predictor": PREDICT,
-    "predictor_pstep": PREDICT + STEP_TANGENT,
-    "predictor_pstep_residual": PREDICT + STEP_TANGENT + ["newton.criterion=residual", "newton.residual_cap=0.1"],
+    "before": ["newton.predictor=none"] + RELAX,
+    "predictor": RELAX,
+    "predictor_pstep": RELAX + STEP_TANGENT,
+    "predictor_pstep_residual": RELAX + STEP_TANGENT + ["newton.criterion=residual", "newton.residual_cap=0.1"],
     "reference": ["material.trial_mode=rollback", "material.tangent=perturbation", "loading.increment=5e-4",
                   "newton.displacement_rtol=5e-3", "newton.carry_after=16"],
 }

@@ -116,7 +116,10 @@ def size_map(runs):
         if not os.path.isfile(os.path.join(ROOT, packing)):
             subprocess.run([sys.executable, "-m", "yade_scripts.prepare_rve", "--particles", str(n), "--seed", "1",
                             "--out", packing], cwd=ROOT, check=True, stdout=subprocess.DEVNULL)
-        row = _point(runs, f"size_{n}", [f"material.packing={packing}", "loading.target=0.01"])
+        # the noise floor is measured where a step starts by re-evaluating the converged state,
+        # which the predictor skips
+        row = _point(runs, f"size_{n}", [f"material.packing={packing}", "loading.target=0.01",
+                                         "newton.predictor=none"])
         row.update(mode="RVE too small (noisy response)", knob="particles per RVE", value=n, tangent="kr")
         rows.append(row)
     return rows

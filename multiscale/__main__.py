@@ -1,7 +1,8 @@
 """Command line: ``python -m multiscale run CASE.toml [--set section.key=value ...] [--out DIR]
 [--workers N] [--resume DIR]``; runs a case (multiscale.run); ``python -m multiscale mesh GEO --out MSH`` meshes a gmsh source.
 
-Exit codes: 0 done, 1 a load step did not converge (results so far are valid), 2 a case error.
+Exit codes: 0 done, 1 a load step did not converge (results so far are valid), 2 a case error,
+3 stopped by SIGTERM or SIGUSR1 (the last converged state is checkpointed: --resume continues).
 """
 import argparse
 import dataclasses
@@ -13,6 +14,8 @@ import time
 from multiscale import cases, solver
 from multiscale.cases import CaseError
 from multiscale.run import run_case
+
+EXIT_STOPPED = 3
 
 # On --resume these may differ from the run's case.toml (newton.*: solver settings, e.g. to get
 # past a hard step, or more relaxation for RVEs); anything else would change the history written.
@@ -85,13 +88,18 @@ def _cmd_footing_figures(args):
 
 
 def _terminate(signum, frame):
-    # batch schedulers send SIGTERM before they kill: unwind, so the pool stops its workers
-    # and the files stay whole (the last checkpoint is what --resume continues from)
-    raise SystemExit(128 + signum)
+    # batch schedulers send SIGTERM (Slurm: and a warning signal, --signal=B:USR1@120) before
+    # they kill: the first asks the run to stop at its next Newton iteration and checkpoint the
+    # last converged state (solver.Stopped, exit 3); a second one unwinds at once, so the pool
+    # still stops its workers and the files stay whole
+    if solver.stop_requested() is not None:
+        raise SystemExit(128 + signum)
+    solver.request_stop(signal.Signals(signum).name)
 
 
 def main(argv=None):
-    signal.signal(signal.SIGTERM, _terminate)
+    for sig in (signal.SIGTERM, signal.SIGUSR1):
+        signal.signal(sig, _terminate)
     parser = argparse.ArgumentParser(prog="python -m multiscale", description="FEMxDEM multiscale simulator")
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("run", help="run a case file")
@@ -129,6 +137,9 @@ def main(argv=None):
     except solver.ConvergenceError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
+    except solver.Stopped as exc:
+        print(f"stopped: {exc}", file=sys.stderr)
+        return EXIT_STOPPED
 
 
 if __name__ == "__main__":

@@ -34,6 +34,23 @@ class ConvergenceError(RuntimeError):
     """A load step failed even after all allowed cut-backs."""
 
 
+class Stopped(RuntimeError):
+    """The run was asked to stop (request_stop: a signal); its last converged state is saved."""
+
+
+_stop = {"signal": None}
+
+
+def request_stop(signum):
+    """Ask the running load program to stop at the next Newton iteration (signal-safe: it only
+    sets a flag; a step in flight is dropped, the committed state checkpointed)."""
+    _stop["signal"] = signum
+
+
+def stop_requested():
+    return _stop["signal"]
+
+
 # one source of truth: the Newton defaults and ranges live in the case schema
 NewtonSettings = Newton
 
@@ -182,6 +199,8 @@ def newton_step(model, material, increment, settings, on_iteration=None, step=0,
         except MaterialError as exc:
             return failed(it, str(exc), fatal=not isinstance(exc, TrialError))
         dem_steps += _diagnostic(material, "dem_steps", lambda a: int(np.sum(a)), 0)
+        if _stop["signal"] is not None:
+            raise Stopped(f"signal {_stop['signal']}")
         if not (np.all(np.isfinite(stress)) and np.all(np.isfinite(tangent))):
             return failed(it, "material returned NaN/inf")
         model.set_gauss(stress, tangent)
@@ -234,70 +253,80 @@ def run(problem, model, material, settings, increment, target=None, n_steps=None
         raise ValueError(f"increment must be > 0, got {increment}")
     state = State.initial(model.n_points, increment) if state is None else state
     t_start, load_start = time.time(), state.load
-    name = problem.load_name
 
     def done():
         if n_steps is not None and state.step >= n_steps:
             return True
         return target is not None and target - state.load <= 1e-9 * increment
 
-    while not done():
-        t0 = time.time()
-        step = state.step + 1
-        h = state.step_size
-        if target is not None:
-            h = min(h, target - state.load)
-        cutbacks, dem_steps = 0, 0
-        while True:
-            guess = None
-            if settings.predictor == "previous" and state.last_du is not None and state.last_h > 0:
-                guess = state.last_du * (h / state.last_h)
-            result = newton_step(model, material, h, settings, on_iteration, step, cutbacks, nominal=increment,
-                                 previous=state.residual, load=state.load, predictor=guess)
-            dem_steps += result.dem_steps
-            if result.converged:
-                break
-            if cutbacks >= settings.max_cutbacks or result.fatal:
-                if checkpoint_dir is not None and checkpoint_every:
-                    save_checkpoint(checkpoint_dir, model, material, state)  # the last converged state
-                how = "(a smaller increment would not help)" if result.fatal else f"after {cutbacks} cut-backs"
-                raise ConvergenceError(
-                    f"step {step} ({name} {state.load:.6g} + {h:.3g}) failed {how}: "
-                    f"{result.reason}; results up to step {state.step} are valid")
-            cutbacks += 1
-            log.warning("step %d: %s; cutting the increment %.3g -> %.3g (cut-back %d of %d)", step,
-                        result.reason, h, h * settings.cutback_factor, cutbacks, settings.max_cutbacks)
-            h *= settings.cutback_factor
+    name = problem.load_name
+    try:
+        while not done():
+            if _stop["signal"] is not None:
+                raise Stopped(f"signal {_stop['signal']}")
+            t0 = time.time()
+            step = state.step + 1
+            h = state.step_size
+            if target is not None:
+                h = min(h, target - state.load)
+            cutbacks, dem_steps = 0, 0
+            while True:
+                guess = None
+                if settings.predictor == "previous" and state.last_du is not None and state.last_h > 0:
+                    guess = state.last_du * (h / state.last_h)
+                result = newton_step(model, material, h, settings, on_iteration, step, cutbacks, nominal=increment,
+                                     previous=state.residual, load=state.load, predictor=guess)
+                dem_steps += result.dem_steps
+                if result.converged:
+                    break
+                if cutbacks >= settings.max_cutbacks or result.fatal:
+                    if checkpoint_dir is not None and checkpoint_every:
+                        save_checkpoint(checkpoint_dir, model, material, state)  # the last converged state
+                    how = "(a smaller increment would not help)" if result.fatal else f"after {cutbacks} cut-backs"
+                    raise ConvergenceError(
+                        f"step {step} ({name} {state.load:.6g} + {h:.3g}) failed {how}: "
+                        f"{result.reason}; results up to step {state.step} are valid")
+                cutbacks += 1
+                log.warning("step %d: %s; cutting the increment %.3g -> %.3g (cut-back %d of %d)", step,
+                            result.reason, h, h * settings.cutback_factor, cutbacks, settings.max_cutbacks)
+                h *= settings.cutback_factor
 
-        if result.carried:
-            log.warning("step %d: not in balance after %d iterations; its imbalance %.3g (under the cap %g) "
-                        "is carried into the next step (newton.carry_imbalance)", step, result.iterations,
-                        result.residual, settings.residual_cap)
-        material.commit()
-        state.residual = result.residual_vector
-        state.strain = state.strain + model.strain_increment()
-        state.last_du, state.last_h = model.du.x.array.copy(), h
-        model.move_mesh()
-        state.step = step
-        state.load += h
-        # Grow back (by doubling, never beyond nominal) only after a step that needed no cut.
-        state.step_size = h if cutbacks else min(2.0 * state.step_size, increment)
-        record = dict(step=step, **{name: state.load}, **problem.record(model, result.stress, state.load),
-                      newton_iterations=result.iterations, cutbacks=cutbacks, residual=result.residual,
-                      noise_floor=result.floor, carried=int(result.carried), dem_steps_total=dem_steps,
-                      max_unbalanced=_diagnostic(material, "unbalanced", lambda a: float(np.max(a)), 0.0),
-                      wall_time_s=time.time() - t0)
-        state.records.append(record)
-        if on_step is not None:
-            on_step(model, material, state, record, result.stress)
-        if checkpoint_dir is not None and checkpoint_every and step % checkpoint_every == 0:
-            save_checkpoint(checkpoint_dir, model, material, state)
-        elapsed = time.time() - t_start
-        eta = _eta(elapsed, state, load_start, target, n_steps)
-        shown = "  ".join(f"{k} {record[k]:.4g}" for k in problem.columns)
-        log.info("step %4d  %s %.5f  iterations %2d  residual %.2e  cut-backs %d  %s  elapsed %.1f s  ETA %s",
-                 step, name.replace("_", " "), state.load, result.iterations, result.residual, cutbacks, shown,
-                 elapsed, eta)
+            if result.carried:
+                log.warning("step %d: not in balance after %d iterations; its imbalance %.3g (under the cap %g) "
+                            "is carried into the next step (newton.carry_imbalance)", step, result.iterations,
+                            result.residual, settings.residual_cap)
+            material.commit()
+            state.residual = result.residual_vector
+            state.strain = state.strain + model.strain_increment()
+            state.last_du, state.last_h = model.du.x.array.copy(), h
+            model.move_mesh()
+            state.step = step
+            state.load += h
+            # Grow back (by doubling, never beyond nominal) only after a step that needed no cut.
+            state.step_size = h if cutbacks else min(2.0 * state.step_size, increment)
+            record = dict(step=step, **{name: state.load}, **problem.record(model, result.stress, state.load),
+                          newton_iterations=result.iterations, cutbacks=cutbacks, residual=result.residual,
+                          noise_floor=result.floor, carried=int(result.carried), dem_steps_total=dem_steps,
+                          max_unbalanced=_diagnostic(material, "unbalanced", lambda a: float(np.max(a)), 0.0),
+                          wall_time_s=time.time() - t0)
+            state.records.append(record)
+            if on_step is not None:
+                on_step(model, material, state, record, result.stress)
+            if checkpoint_dir is not None and checkpoint_every and step % checkpoint_every == 0:
+                save_checkpoint(checkpoint_dir, model, material, state)
+            elapsed = time.time() - t_start
+            eta = _eta(elapsed, state, load_start, target, n_steps)
+            shown = "  ".join(f"{k} {record[k]:.4g}" for k in problem.columns)
+            log.info("step %4d  %s %.5f  iterations %2d  residual %.2e  cut-backs %d  %s  elapsed %.1f s  ETA %s",
+                     step, name.replace("_", " "), state.load, result.iterations, result.residual, cutbacks, shown,
+                     elapsed, eta)
+    except Stopped as exc:
+        material.rollback()
+        where = "no checkpoint written (output.checkpoint_every is 0)"
+        if checkpoint_dir is not None and checkpoint_every:
+            where = f"checkpoint {save_checkpoint(checkpoint_dir, model, material, state)}"
+        raise Stopped(f"stopped by {exc} during step {state.step + 1}: results up to step {state.step} are "
+                      f"valid, {where}") from None
     if checkpoint_dir is not None and checkpoint_every and state.step % checkpoint_every:
         save_checkpoint(checkpoint_dir, model, material, state)
     return state

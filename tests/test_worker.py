@@ -277,7 +277,8 @@ def test_ctrl_c_leaves_no_orphans(rve60):
 
 
 def test_sigterm_stops_a_run_and_its_workers(tmp_path, rve60):
-    """Batch schedulers send SIGTERM: the CLI unwinds, the pool stops its workers, files stay whole."""
+    """Batch schedulers send SIGTERM: the run stops at its next iteration, checkpoints the last
+    converged step and exits 3; the pool stops its workers, files stay whole."""
     case = tmp_path / "c.toml"
     case.write_text(f"""
 [problem]
@@ -303,10 +304,15 @@ trial_mode = "continue"
         groups = [int(g) for g in re.search(r"process groups ([\d ]+)", log.read_text()).group(1).split()]
         assert alive_groups(groups) == set(groups)
         proc.terminate()
-        assert proc.wait(60) == 128 + signal.SIGTERM
+        assert proc.wait(60) == 3  # stopped at the next iteration, the last converged state saved
+        err = proc.stderr.read()
     finally:
         if proc.poll() is None:
             proc.kill()
     assert alive_groups(groups) == set()
     rows = (tmp_path / "run" / "platen.csv").read_text().splitlines()
     assert len(rows) >= 3 and all(len(r.split(",")) == len(rows[0].split(",")) for r in rows)
+    last = len(rows) - 1
+    assert re.search(rf"stopped: stopped by signal SIGTERM during step {last + 1}: results up to step {last} are "
+                     rf"valid, checkpoint .*step_{last:06d}", err), err
+    assert (tmp_path / "run" / "checkpoint" / f"step_{last:06d}").is_dir()

@@ -104,8 +104,10 @@ def cell_area():
     return abs(h[0, 0] * h[1, 1] - h[0, 1] * h[1, 0])
 
 
-def void_ratio():
-    a_s = solid_area()
+def void_ratio(solid=None):
+    """(cell area - solid area) / solid area; pass the solid area if known (the disks keep their
+    radii, and summing them in Python is most of the cost)."""
+    a_s = solid_area() if solid is None else solid
     return (cell_area() - a_s) / a_s
 
 
@@ -184,20 +186,19 @@ def fabric_mandel():
 
 def coordination():
     """Mechanical coordination number 2*Nc/Np of the cell."""
-    nc = sum(1 for i in O.interactions if i.isReal)
+    nc = O.interactions.countReal()
     return 2.0 * nc / max(len(O.bodies), 1), nc
 
 
 def mean_rotation():
     """Mean absolute particle rotation about z (rad) since the reference state: the
     RVE sees a symmetric strain only, so the signed mean stays near zero, while the
-    magnitude marks the rolling in a shear band."""
-    rots = []
-    for b in O.bodies:
-        q = b.state.ori * b.state.refOri.conjugate()
-        a = abs(q.toAxisAngle()[1]) % (2 * math.pi)
-        rots.append(min(a, 2 * math.pi - a))
-    return float(np.mean(rots)) if rots else 0.0
+    magnitude marks the rolling in a shear band. (State.rot() is the rotation vector
+    since the reference orientation; disks turn about z only.)"""
+    if len(O.bodies) == 0:
+        return 0.0
+    angle = np.array([b.state.rot()[2] for b in O.bodies])
+    return float(np.mean(np.abs((angle + math.pi) % (2 * math.pi) - math.pi)))
 
 
 def stable_timestep():

@@ -72,6 +72,7 @@ class Worker:
         self.chan = chan
         self.id = worker_id
         self.scenes = []          # YADE scene index of each hosted RVE
+        self.solid = []           # ... and its solid area (the radii never change)
         self.k = 1e5
         self.min_steps = 2
         self.max_unbalanced = 1e300   # relax above this unbalanced-force ratio ...
@@ -96,11 +97,12 @@ class Worker:
         self._discard_child()
         if not self.scenes:
             self.scenes = [O.addScene() for _ in paths]
-        stress, tangent, dt, dt_limit = [], [], [], []
+        stress, tangent, dt, dt_limit, solid = [], [], [], [], []
         for idx, p in zip(self.scenes, paths):
             O.switchToScene(idx)
             O.load(p)
             dt.append(O.dt)
+            solid.append(dem.solid_area())
             dt_limit.append(dem.stable_timestep())
             # Right after a frictionless consolidation no contact carries shear force,
             # and YADE's getStressAndTangent then leaves out every k_t term; eq. (1)
@@ -108,6 +110,7 @@ class Worker:
             c = dem.contact_arrays()
             stress.append(dem.stress())
             tangent.append(dem.tangent_eq1(c, dem.volume()))
+        self.solid = solid
         return {"count": len(paths)}, {"stress": np.array(stress), "tangent": np.array(tangent),
                                        "dt": np.array(dt), "dt_limit": np.array(dt_limit)}
 
@@ -233,7 +236,7 @@ class Worker:
                "rotation": np.empty(m), "contacts": np.empty(m, dtype=np.int64)}
         for j, idx in enumerate(self.scenes):
             O.switchToScene(idx)
-            out["void_ratio"][j] = dem.void_ratio()
+            out["void_ratio"][j] = dem.void_ratio(self.solid[j])
             out["coordination"][j], out["contacts"][j] = dem.coordination()
             out["fabric"][j] = dem.fabric_mandel()
             out["rotation"][j] = dem.mean_rotation()

@@ -1,0 +1,88 @@
+"""The paper cases' fast settings against a stricter reference and the chaotic spread, at paper
+size (python -m bench.paper_reference [--run NAME ...]).
+
+Runs (each resumable: an interrupted run continues from its checkpoint with unchanged settings):
+  runs/paper-<case>-<variant>, the case file (cases/biaxial_<case>.toml) with the overrides below.
+The fast run is the one `make paper` wrote (runs/biaxial-<case>). Distances (docs/paper/reference.csv):
+relative L2 over the curve, peak, stress at 10 %, band count and inclination, each of a run
+against the reference, and the spread: the fast settings with 1 % more DEM steps per unit
+strain, a change with no physical meaning, against the fast run.
+"""
+import argparse
+import csv
+import os
+import subprocess
+import sys
+
+import numpy as np
+
+from multiscale import analysis, report
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+VARIANTS = {
+    # half the load step, twice the Newton tolerance, no carried imbalance before iteration 16
+    "reference": ["loading.increment=5e-4", "newton.displacement_rtol=5e-3", "newton.carry_after=16",
+                  "output.fields_every=0"],
+    "k+1%": ["material.dem_steps_per_strain=1.01e5", "output.fields_every=0"],
+}
+COLUMNS = ["case", "run", "against", "steps", "wall_s", "dem_passes_per_step", "newton_iterations_mean",
+           "carried_steps", "residual_median_post_peak", "l2", "peak", "stress_at_10pc", "bands", "inclinations_deg"]
+
+
+def run_or_resume(case, variant):
+    out = os.path.join("runs", f"paper-{case}-{variant}")
+    cmd = [sys.executable, "-m", "multiscale", "run", f"cases/biaxial_{case}.toml"]
+    cmd += ["--resume", out] if os.path.isfile(os.path.join(ROOT, out, "case.toml")) else ["--out", out]
+    for o in VARIANTS[variant]:
+        cmd += ["--set", o]
+    subprocess.run(cmd, cwd=ROOT, check=True)
+    return out
+
+
+def describe(folder):
+    e, s = analysis.platen_curve(folder)
+    g = analysis.load_gauss(folder)
+    bands = analysis.shear_bands(g["coordinates"], g["shear_strain"], 0.05 / 8)
+    r = report.run_record(folder, len(g["shear_strain"]))
+    return (e, s), bands, r
+
+
+def compare(case, run, against):
+    (curve, bands, r), (ref, ref_bands, _) = describe(run), describe(against)
+    err = analysis.curve_errors(ref, curve)
+    s10 = float(np.interp(0.1, *curve)) / float(np.interp(0.1, *ref)) - 1
+    return {"case": case, "run": run, "against": against, "steps": len(curve[0]), "wall_s": round(r["wall_time_s"]),
+            "dem_passes_per_step": round(r["dem_passes_per_step"], 2),
+            "newton_iterations_mean": round(r["newton_iterations_mean"], 2), "carried_steps": r["carried_steps"],
+            "residual_median_post_peak": f"{r['residual_median_post_peak']:.3g}", "l2": round(err["l2"], 4),
+            "peak": round(err["peak"], 4), "stress_at_10pc": round(s10, 4),
+            "bands": f"{len(bands)} vs {len(ref_bands)}",
+            "inclinations_deg": " ".join(f"{analysis.inclination_from_horizontal(b['angle_deg']):.0f}" for b in bands)
+            + " vs " + " ".join(f"{analysis.inclination_from_horizontal(b['angle_deg']):.0f}" for b in ref_bands)}
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--case", action="append", choices=("smooth", "rough"), help="default: both")
+    ap.add_argument("--run", action="append", choices=sorted(VARIANTS), help="variants to run (default: all)")
+    ap.add_argument("--csv", default="docs/paper/reference.csv")
+    a = ap.parse_args(argv)
+    rows = []
+    for case in a.case or ("smooth", "rough"):
+        fast = os.path.join("runs", f"biaxial-{case}")
+        for v in a.run or sorted(VARIANTS):
+            run_or_resume(case, v)
+        ref = os.path.join("runs", f"paper-{case}-reference")
+        spread = os.path.join("runs", f"paper-{case}-k+1%")
+        for run, against in ((fast, ref), (spread, ref), (spread, fast)):
+            if all(os.path.isfile(os.path.join(ROOT, d, "platen.csv")) for d in (run, against)):
+                rows.append(compare(case, run, against))
+                print(", ".join(f"{k} {rows[-1][k]}" for k in COLUMNS))
+    with open(os.path.join(ROOT, a.csv), "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=COLUMNS)
+        w.writeheader()
+        w.writerows(rows)
+
+
+if __name__ == "__main__":
+    main()
