@@ -67,11 +67,12 @@ def main(argv=None):
     ap.add_argument("--run", action="append", choices=sorted(VARIANTS), help="variants to run (default: all)")
     ap.add_argument("--csv", default="docs/paper/reference.csv")
     a = ap.parse_args(argv)
-    rows = []
     for case in a.case or ("smooth", "rough"):
-        fast = os.path.join("runs", f"biaxial-{case}")
         for v in a.run or sorted(VARIANTS):
             run_or_resume(case, v)
+    rows = []
+    for case in ("smooth", "rough"):  # every comparison whose runs exist
+        fast = os.path.join("runs", f"biaxial-{case}")
         ref = os.path.join("runs", f"paper-{case}-reference")
         spread = os.path.join("runs", f"paper-{case}-k+1%")
         for run, against in ((fast, ref), (spread, ref), (spread, fast)):

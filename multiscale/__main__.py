@@ -1,7 +1,8 @@
 """Command line: ``python -m multiscale run CASE.toml [--set section.key=value ...] [--out DIR]
 [--workers N] [--resume DIR]``; runs a case (multiscale.run); ``python -m multiscale mesh GEO --out MSH`` meshes a gmsh source.
 
-Exit codes: 0 done, 1 a load step did not converge (results so far are valid), 2 a case error,
+Exit codes: 0 done, 1 a load step did not converge, a worker failed or a write failed (results so
+far are valid), 2 a case error,
 3 stopped by SIGTERM or SIGUSR1 (the last converged state is checkpointed: --resume continues).
 """
 import argparse
@@ -13,6 +14,7 @@ import time
 
 from multiscale import cases, solver
 from multiscale.cases import CaseError
+from multiscale.pool import WorkerError
 from multiscale.run import run_case
 
 EXIT_STOPPED = 3
@@ -48,7 +50,13 @@ def _cmd_run(args):
         out = args.out or os.path.join("runs", f"{stem}-{time.strftime('%Y%m%d-%H%M%S')}")
         if os.path.isdir(out) and os.listdir(out):
             raise CaseError(f"--out {out} exists and is not empty (use --resume {out} to continue it)")
+        try:
+            os.makedirs(out, exist_ok=True)
+        except OSError as exc:
+            raise CaseError(f"--out {out}: cannot create the run folder ({exc.strerror})") from None
         diffs = {}
+    if not os.access(out, os.W_OK):
+        raise CaseError(f"{'--resume' if args.resume else '--out'} {out}: the run folder is not writable")
     run_case(case, out, resume=bool(args.resume), changed=diffs)
     return 0
 
@@ -140,6 +148,14 @@ def main(argv=None):
     except solver.Stopped as exc:
         print(f"stopped: {exc}", file=sys.stderr)
         return EXIT_STOPPED
+    except OSError as exc:  # a full disk, a folder taken away: what was written before stays valid
+        print(f"error: cannot write {exc.filename or 'the run files'}: {exc.strerror or exc}; results up to the "
+              "last completed step are valid (--resume continues from the last checkpoint)", file=sys.stderr)
+        return 1
+    except WorkerError as exc:  # an RVE worker died or failed
+        print(f"error: {exc}; results up to the last completed step are valid (--resume continues from the last "
+              "checkpoint)", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

@@ -1,10 +1,52 @@
 """Checkpoints: a folder per converged step, written atomically (a temporary folder, then a
 rename), holding the FEM state (mesh coordinates, accumulated strain, the load, the records
-so far) and the material's committed state (the RVE packings). The two newest are kept."""
+so far) and the material's committed state (the RVE packings). The two newest are kept.
+MANIFEST.json, written last, holds every file's SHA-256: a resume checks them."""
+import hashlib
+import json
+import logging
 import os
 import shutil
 
 import numpy as np
+
+log = logging.getLogger("multiscale")
+MANIFEST = "MANIFEST.json"
+
+
+class CheckpointError(ValueError):
+    """A checkpoint that cannot be trusted (a file missing or changed since it was written)."""
+
+
+def _sha256(path):
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _write_manifest(directory):
+    files = {n: _sha256(os.path.join(directory, n)) for n in sorted(os.listdir(directory))}
+    with open(os.path.join(directory, MANIFEST), "w") as f:
+        json.dump(files, f, indent=0)
+
+
+def verify(directory):
+    """Raise CheckpointError unless every file the manifest names is there, unchanged; False
+    (nothing to check against) for a checkpoint written before manifests, True otherwise."""
+    path = os.path.join(directory, MANIFEST)
+    if not os.path.isfile(path):
+        return False
+    with open(path) as f:
+        files = json.load(f)
+    for name, digest in files.items():
+        p = os.path.join(directory, name)
+        if not os.path.isfile(p) or _sha256(p) != digest:
+            raise CheckpointError(f"checkpoint {directory} is corrupted: {name} is "
+                                  f"{'missing' if not os.path.isfile(p) else 'changed'}; remove the folder to resume "
+                                  "from the checkpoint before it")
+    return True
 
 
 def save_checkpoint(directory, model, material, state):
@@ -23,6 +65,7 @@ def save_checkpoint(directory, model, material, state):
              residual=np.zeros(0) if state.residual is None else state.residual,
              last_du=np.zeros(0) if state.last_du is None else state.last_du, last_h=state.last_h, **rec)
     material.save_state(tmp)
+    _write_manifest(tmp)
     os.rename(tmp, final)
     for old in sorted(_complete_checkpoints(directory))[:-2]:
         shutil.rmtree(os.path.join(directory, old), ignore_errors=True)
@@ -44,6 +87,8 @@ def latest_checkpoint(directory):
 def load_checkpoint(path, model, material):
     """Restore mesh coordinates and the material from a checkpoint folder; return the State."""
     from multiscale.solver import State
+    if not verify(path):
+        log.warning("checkpoint %s has no %s (an older version wrote it): resumed unverified", path, MANIFEST)
     with np.load(os.path.join(path, "fem.npz")) as z:
         model.set_coordinates(z["coordinates"])
         n = int(z["step"])

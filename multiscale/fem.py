@@ -23,7 +23,18 @@ import dataclasses
 import os
 
 import numpy as np
-import petsc4py
+
+# A run on one host listens on nothing but loopback. MPI_Init (petsc4py.init below) of an
+# OpenMPI singleton would start a daemon and open TCP listeners on every interface; isolated,
+# with only the in-process and shared-memory transports (excluding tcp alone leaves others that
+# listen) and its out-of-band channel on loopback, it opens none. Under mpirun or srun
+# (their variables are set) the launcher's settings stand; a user's own OMPI_MCA_* wins.
+if not any(v in os.environ for v in ("OMPI_COMM_WORLD_SIZE", "PMIX_RANK", "PMI_RANK")):
+    os.environ.setdefault("OMPI_MCA_ess_singleton_isolated", "1")
+    os.environ.setdefault("OMPI_MCA_btl", "self,vader")  # Open MPI 5 knows vader as sm's alias
+    os.environ.setdefault("OMPI_MCA_oob_tcp_if_include", "lo")
+
+import petsc4py  # noqa: E402
 
 # PETSc's own signal handlers would turn a SIGPIPE from a dead RVE worker's socket,
 # or a Ctrl-C, into an MPI_Abort: Python's handling (exceptions, clean shutdown) must win
@@ -142,6 +153,12 @@ def create_rectangle(width, height, nx, ny):
     """width x height rectangle, nx x ny quadrilaterals, origin at the bottom-left corner."""
     return dmesh.create_rectangle(MPI.COMM_WORLD, [np.array([0.0, 0.0]), np.array([float(width), float(height)])],
                                   [int(nx), int(ny)], cell_type=dmesh.CellType.quadrilateral)
+
+
+def cell_count(msh):
+    """(cells, Gauss points per cell) of a mesh (the elements of Model)."""
+    quad = msh.topology.cell_type == dmesh.CellType.quadrilateral
+    return msh.topology.index_map(msh.topology.dim).size_local, 4 if quad else 3
 
 
 def tag_boundary(msh, markers, rest=None):

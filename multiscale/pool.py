@@ -27,7 +27,11 @@ SECANT_RANGE = (0.02, 1.0)  # the cheap model's fitted stiffness factor, bounded
 
 
 class WorkerError(RuntimeError):
-    """A worker died, timed out or reported an error."""
+    """A worker died, timed out or reported an error (``reports``: the workers' own messages)."""
+
+    def __init__(self, message, reports=()):
+        super().__init__(message)
+        self.reports = list(reports)
 
 
 def deal(n_items, n_parts):
@@ -128,8 +132,14 @@ class RvePool(Material):
                         "max_unbalanced": self.max_unbalanced, "max_relax_steps": self.max_relax_steps,
                         "skip_below": self.skip_below, "tangent_refresh": tangent_refresh,
                         "probe_strain": self.probe_strain if tangent == "perturbation" else 0.0}
-            reply = self._gather(self._scatter("load", [(dict(stepping, paths=[paths[i] for i in part]), None)
-                                                        for part in self.parts]))
+            try:
+                reply = self._gather(self._scatter("load", [(dict(stepping, paths=[paths[i] for i in part]), None)
+                                                            for part in self.parts]))
+            except WorkerError as exc:
+                bad = [r for r in exc.reports if r.startswith("load: ") and " is not a " in r]
+                if bad:  # the packing, not the worker: a ValueError, as an unstable time step is
+                    raise ValueError(bad[0][len("load: "):]) from None
+                raise
             self.stress, self.tangent = reply["stress"], reply["tangent"]
             self.initial_tangent = self.tangent.copy()
             self._check_timestep(reply, paths)
@@ -223,7 +233,7 @@ class RvePool(Material):
                 self.chans[w].send(h, arrays)
             except OSError as exc:
                 raise WorkerError(f"{self._describe(w)} is gone ({exc}) during '{op}'") from None
-        replies, errors = [None] * len(requests), []
+        replies, errors, reports = [None] * len(requests), [], []
         for w in range(len(requests)):
             try:
                 h, arrays = self.chans[w].recv()
@@ -232,11 +242,12 @@ class RvePool(Material):
             self.pids[w] = h.get("pid", self.pids[w])
             if h.get("op") == "error":
                 errors.append(f"{self._describe(w)}: {h.get('error')}")
+                reports.append(str(h.get("error")))
             elif h.get("id") != self._rid:
                 raise WorkerError(f"{self._describe(w)} answered request {h.get('id')} instead of {self._rid}")
             replies[w] = (h, arrays)
         if errors:
-            raise WorkerError(f"'{op}' failed: " + "; ".join(errors))
+            raise WorkerError(f"'{op}' failed: " + "; ".join(errors), reports)
         return replies
 
     def _check_timestep(self, reply, paths):

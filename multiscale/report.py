@@ -150,7 +150,8 @@ def describe(summary):
         lines.append(f"{name}: peak {s['peak_stress'] / 1e3:.0f} kPa at {100 * s['peak_axial_strain']:.1f} %, "
                      f"{s['final_stress'] / 1e3:.0f} kPa at {100 * s['final_axial_strain']:.1f} %; bands: {bands}; "
                      f"Newton {s['newton_iterations_mean']:.1f} per step (max {s['newton_iterations_max']}), "
-                     f"wall {s['wall_time_s'] / 60:.1f} min")
+                     f"{s['dem_passes_per_step']:.2f} DEM passes per step, {s['carried_steps']} steps carried, "
+                     f"{s['cutbacks_total']} cut-backs, {s['resumes']} resumes, wall {s['wall_time_s'] / 60:.1f} min")
     if "band_predictions_deg" in summary:
         p = summary["band_predictions_deg"]
         lines.append("predicted inclinations: " + ", ".join(f"{k} {v:.1f} deg" for k, v in p.items()))

@@ -13,16 +13,52 @@ from multiscale.cases import CaseError
 log = logging.getLogger("multiscale")
 
 
+# Memory a run needs, estimated before anything is allocated: the driver's interpreter and
+# libraries, the FEM per cell (spaces, sparse Jacobian, quadrature data; conservative), and per
+# Gauss point an RVE in memory (its server process and its trial child's copied pages: about 12
+# times the packing file, measured at paper size: 613 + 612 MB for 256 RVEs of a 381 kB file).
+BASE_BYTES, CELL_BYTES, RVE_FILE_FACTOR = 200e6, 50e3, 12.0
+
+
+def _available_bytes():
+    with open("/proc/meminfo") as f:
+        for line in f:
+            if line.startswith("MemAvailable:"):
+                return float(line.split()[1]) * 1024
+    return float("inf")
+
+
+def check_memory(case, n_cells, points_per_cell):
+    """A CaseError if the run would not fit in this machine's available memory."""
+    m = case.material
+    rve = 0.0
+    if m.type == "rve":
+        paths = [m.packing.replace("{seed}", str(s)) for s in m.packing_seeds] or [m.packing]
+        sizes = [os.path.getsize(p) for p in paths if os.path.isfile(p)]
+        rve = RVE_FILE_FACTOR * max(sizes, default=0)
+    need = BASE_BYTES + n_cells * (CELL_BYTES + points_per_cell * rve)
+    available = _available_bytes()
+    if need > available:
+        raise CaseError(f"problem: {n_cells} cells ({n_cells * points_per_cell} Gauss points"
+                        f"{', one RVE each' if rve else ''}) need about {need / 1e9:.1f} GB, and this machine has "
+                        f"{available / 1e9:.1f} GB available: use a coarser mesh or a larger machine")
+
+
 def build_problem(case):
-    """(problem, model) of a case; a mesh or boundary that does not fit is a CaseError."""
+    """(problem, model) of a case; a mesh or boundary that does not fit is a CaseError, and so
+    is one that would not fit in memory (checked before the mesh is made, where it can be)."""
     from multiscale import fem
     problem = problems.build(case.problem)
     spec = case.problem
+    if getattr(spec, "nx", 0) and not spec.mesh_file:
+        check_memory(case, spec.nx * spec.ny, 4)
     if getattr(spec, "mesh_file", "") and not os.path.isfile(spec.mesh_file):
         hint = " (make meshes builds the shipped ones)" if spec.mesh_file.endswith(".msh") else ""
         raise CaseError(f"problem.mesh_file: file not found: {spec.mesh_file}{hint}")
     try:
         mesh = problem.mesh()
+        n_cells, points_per_cell = fem.cell_count(mesh.mesh)
+        check_memory(case, n_cells, points_per_cell)
         dirichlet, tractions = problem.conditions(mesh)
         model = fem.Model(mesh, dirichlet, tractions, free=problem.free)
     except ValueError as exc:  # a mesh file that does not fit, a missing or unused boundary
@@ -92,9 +128,15 @@ def run_case(case, out_dir, resume=False, material=None, console=True, changed=N
             path = checkpoint.latest_checkpoint(checkpoint_dir)
             if path is None:
                 raise CaseError(f"--resume: no checkpoint in {checkpoint_dir}")
-            state = checkpoint.load_checkpoint(path, model, material)
+            try:
+                state = checkpoint.load_checkpoint(path, model, material)
+            except checkpoint.CheckpointError as exc:
+                raise CaseError(f"--resume: {exc}") from None
             log.info("resuming from %s (step %d, %s %.5f)", path, state.step, problem.load_name, state.load)
-            _record_resume(out_dir, state.step, changed or {})
+            lo = case.loading
+            finished = lo.target - state.load <= 1e-9 * lo.increment or (lo.steps and state.step >= lo.steps)
+            if not finished:  # re-running a finished run (make paper again) is not a resume
+                _record_resume(out_dir, state.step, changed or {})
         output = RunOutput(out_dir, case, cases.to_toml(case), problem, model, None if state is None else state.step)
         lo = case.loading
         log.info("run %s: %s; %d Gauss points, increment %g, target %g of %s", out_dir, problem.describe(),

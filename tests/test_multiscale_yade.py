@@ -1,8 +1,10 @@
 """The FEM driving real YADE workers on a tiny case, through the command line."""
 import csv
 import os
+import signal
 import subprocess
 import sys
+import time
 
 import h5py
 import numpy as np
@@ -76,6 +78,20 @@ def test_tiny_case_converges_and_compresses(tiny_case):
     assert os.path.isfile(out / "fields.xdmf") and os.path.isfile(out / "case.toml")
 
 
+def same_history(full, part):
+    """platen.csv identical byte for byte but for the wall times, and every Gauss-point array."""
+    a, b = rows(full / "platen.csv"), rows(part / "platen.csv")
+    assert len(a) == len(b)
+    for x, y in zip(a, b):
+        x.pop("wall_time_s"), y.pop("wall_time_s")
+        assert x == y
+    with h5py.File(full / "gauss.h5") as fa, h5py.File(part / "gauss.h5") as fb:
+        assert sorted(fa) == sorted(fb)
+        for step in fa:
+            for k in fa[step]:
+                np.testing.assert_array_equal(fb[step][k][()], fa[step][k][()], err_msg=f"{step}/{k}")
+
+
 def test_resume_equals_uninterrupted(tiny_case, tmp_path):
     case, full = tiny_case
     part = tmp_path / "part"
@@ -84,14 +100,38 @@ def test_resume_equals_uninterrupted(tiny_case, tmp_path):
     assert r.returncode == 0, r.stderr
     r = run_cli(str(case), "--resume", str(part))
     assert r.returncode == 0, r.stderr
-    a, b = rows(full / "platen.csv"), rows(part / "platen.csv")
-    assert len(a) == len(b) == 3
-    for x, y in zip(a, b):
-        # the same path (iterations, DEM steps, cut-backs) and the same numbers to round-off
-        for k in ("newton_iterations", "dem_steps_total", "cutbacks", "carried"):
-            assert x[k] == y[k], (k, x[k], y[k])
-        for k in ("axial_strain", "platen_stress", "lateral_stress", "residual"):
-            assert abs(float(x[k]) - float(y[k])) <= 1e-10 * abs(float(x[k])), (k, x[k], y[k])
+    same_history(full, part)
+
+
+@pytest.mark.parametrize("trials", ["rollback", "continue"])
+def test_kill_9_of_the_driver_mid_step_then_resume_is_bitwise_the_undisturbed_run(tmp_path, rve100, trials):
+    """Every worker continues from the packing files it just wrote at a checkpoint (a scene in
+    memory holds collider state that O.save leaves out), so a resume sees what the run saw."""
+    case = tmp_path / "c.toml"
+    case.write_text(TINY.format(target=0.006, packing=rve100) + f"""
+[newton]
+predictor = "{'previous' if trials == 'continue' else 'none'}"
+""" .replace("[material]", f"[material]\ntrial_mode = \"{trials}\""))
+    full, part = tmp_path / "full", tmp_path / "part"
+    assert run_cli(str(case), "--out", str(full)).returncode == 0
+    proc = subprocess.Popen([sys.executable, "-m", "multiscale", "run", str(case), "--out", str(part)], cwd=ROOT,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    log = part / "residuals.csv"
+    try:  # kill it inside step 3, after the checkpoint of step 2 and an iteration of step 3
+        deadline = time.time() + 120
+        while not (log.exists() and any(r.startswith("3,") for r in log.read_text().splitlines())):
+            assert time.time() < deadline and proc.poll() is None
+            time.sleep(0.05)
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert (part / "checkpoint" / "step_000002").is_dir() and not (part / "checkpoint" / "step_000004").exists()
+    # (without the reload at checkpoints these differ from step 4 on, by 1e-13 and growing)
+    r = run_cli(str(case), "--resume", str(part))
+    assert r.returncode == 0, r.stderr
+    same_history(full, part)
 
 
 def test_missing_packing_is_a_case_error(tmp_path):

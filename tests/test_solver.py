@@ -185,6 +185,10 @@ def test_cli_run_and_resume_with_longer_target(tmp_path):
         summary = json.load(f)
     assert summary["resumes"] == [{"from_step": 2, "changed": {"loading.target": [0.002, 0.003]}}]
     assert [g["last_step"] for g in summary["segments"]] == [2, 3]
+    assert main(["run", TINY, "--resume", out, "--set", "loading.target=0.003"]) == 0  # finished: nothing to do
+    with open(os.path.join(out, "run_summary.json")) as f:
+        assert len(json.load(f)["resumes"]) == 1
+    assert len(platen_rows(out)) == 3
 
 
 def test_shear_strain_measure():

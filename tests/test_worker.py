@@ -276,9 +276,54 @@ def test_ctrl_c_leaves_no_orphans(rve60):
             proc.kill()
 
 
+def _listening(pids):
+    """Local addresses (ip, port) of the TCP sockets in LISTEN state held by the given processes."""
+    inodes = set()
+    for pid in pids:
+        try:
+            for fd in os.listdir(f"/proc/{pid}/fd"):
+                target = os.readlink(f"/proc/{pid}/fd/{fd}")
+                if target.startswith("socket:["):
+                    inodes.add(target[8:-1])
+        except OSError:  # gone meanwhile
+            continue
+    found = []
+    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
+        with open(table) as f:
+            for line in f.readlines()[1:]:
+                cols = line.split()
+                if cols[3] == "0A" and cols[9] in inodes:  # 0A: LISTEN
+                    ip, port = cols[1].split(":")
+                    raw = bytes.fromhex(ip)
+                    # the kernel prints each 32-bit word in host (little-endian) order
+                    raw = b"".join(raw[i:i + 4][::-1] for i in range(0, len(raw), 4))
+                    found.append((socket.inet_ntop(socket.AF_INET if len(raw) == 4 else socket.AF_INET6, raw),
+                                  int(port, 16)))
+    return found
+
+
+def _family(root):
+    """root and every process descended from it."""
+    parent = {}
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            try:
+                with open(f"/proc/{d}/stat") as f:
+                    parent[int(d)] = int(f.read().rsplit(")", 1)[1].split()[1])
+            except OSError:
+                continue
+    family, grew = {root}, True
+    while grew:
+        new = {p for p, pp in parent.items() if pp in family} - family
+        family |= new
+        grew = bool(new)
+    return family
+
+
 def test_sigterm_stops_a_run_and_its_workers(tmp_path, rve60):
     """Batch schedulers send SIGTERM: the run stops at its next iteration, checkpoints the last
-    converged step and exits 3; the pool stops its workers, files stay whole."""
+    converged step and exits 3; the pool stops its workers, files stay whole. While it runs, no
+    process of it listens on anything but loopback (OpenMPI's singleton included)."""
     case = tmp_path / "c.toml"
     case.write_text(f"""
 [problem]
@@ -303,6 +348,9 @@ trial_mode = "continue"
             time.sleep(0.2)
         groups = [int(g) for g in re.search(r"process groups ([\d ]+)", log.read_text()).group(1).split()]
         assert alive_groups(groups) == set(groups)
+        # nobody in: no process of the run (driver, its children, the workers) listens beyond loopback
+        listening = _listening(_family(proc.pid) | _family(groups[0]) | _family(groups[1]))
+        assert all(ip in ("127.0.0.1", "::1") for ip, _ in listening), listening
         proc.terminate()
         assert proc.wait(60) == 3  # stopped at the next iteration, the last converged state saved
         err = proc.stderr.read()

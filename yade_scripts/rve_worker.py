@@ -100,7 +100,13 @@ class Worker:
         stress, tangent, dt, dt_limit, solid = [], [], [], [], []
         for idx, p in zip(self.scenes, paths):
             O.switchToScene(idx)
-            O.load(p)
+            try:
+                O.load(p)
+            except Exception as exc:  # YADE's own words are C++ internals (basic_string::...)
+                raise RequestError(f"load: {p} is not a YADE packing ({type(exc).__name__}: {exc})") from None
+            if len(O.bodies) == 0 or not O.periodic or any("z" not in b.state.blockedDOFs for b in O.bodies):
+                raise RequestError(f"load: {p} is not a 2D periodic packing of disks (its bodies must have the "
+                                   "z translation blocked, as yade_scripts.prepare_rve makes them)")
             dt.append(O.dt)
             solid.append(dem.solid_area())
             dt_limit.append(dem.stable_timestep())
@@ -250,11 +256,15 @@ class Worker:
             if not (isinstance(it, list) and len(it) == 2 and isinstance(it[0], int)
                     and 0 <= it[0] < len(self.scenes) and isinstance(it[1], str)):
                 raise RequestError(f"save: bad item {it!r} (this worker holds {len(self.scenes)} RVEs)")
+        self._discard_child()  # a pending trial forked from the state before the reload
         for j, path in items:
             O.switchToScene(self.scenes[j])
             tmp = path + ".part" + os.path.splitext(path)[1]
             O.save(tmp)
             os.replace(tmp, path)
+            # continue from the file, not from memory: a scene holds state that O.save leaves out
+            # (the collider's), and a resume from this file must see what the run went on with
+            O.load(path)
         return {"saved": len(items)}, {}
 
     # --- fork-based trial / commit ---

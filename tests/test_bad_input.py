@@ -1,0 +1,109 @@
+"""Every bad input a clear one-line error naming what is wrong, exit code 2, no traceback.
+
+Each row: what a user might hand the CLI, and the words the error must contain. The same
+table is in docs/bad_input.md."""
+import os
+import re
+import shutil
+import subprocess
+import sys
+
+import pytest
+
+from conftest import ROOT
+from multiscale.__main__ import main
+
+TINY = os.path.join(ROOT, "cases", "tiny_elastic.toml")
+RVE_CASE = """
+[problem]
+type = "biaxial"
+nx = 2
+ny = 1
+[loading]
+target = 0.002
+[material]
+type = "rve"
+packing = "{packing}"
+"""
+
+
+def write(tmp_path, name, data):
+    p = tmp_path / name
+    p.write_bytes(data if isinstance(data, bytes) else data.encode())
+    return str(p)
+
+
+def run(capsys, args):
+    code = main(args)
+    err = capsys.readouterr().err.strip()
+    return code, err
+
+
+CASE_FILES = [
+    ("a binary file", b"\x00\x01\x02\xff\xfe", r"not a text \(UTF-8\) TOML case file"),
+    ("an empty file", b"", r"problem\.type is required"),
+    ("only a material", b'[material]\ntype = "linear_elastic"\n', r"problem\.type is required"),
+    ("an unknown key", b'[problem]\ntype = "biaxial"\nnxx = 2\n[material]\ntype = "linear_elastic"\n',
+     r"problem\.nxx"),
+    ("a mesh too large for memory", b'[problem]\ntype = "biaxial"\nnx = 40000\nny = 40000\n'
+                                    b'[material]\ntype = "linear_elastic"\n', r"1600000000 cells .* GB available"),
+]
+
+
+@pytest.mark.parametrize("what, data, message", CASE_FILES, ids=[c[0] for c in CASE_FILES])
+def test_bad_case_files(tmp_path, capsys, what, data, message):
+    code, err = run(capsys, ["run", write(tmp_path, "c.toml", data), "--out", str(tmp_path / "run")])
+    assert code == 2 and "Traceback" not in err and len(err.splitlines()) == 1, err
+    assert re.search(message, err), err
+
+
+@pytest.mark.parametrize("what, packing, message", [
+    ("text, not a packing", b"not a packing\n", r"is not a YADE packing"),
+    ("an empty file", b"", r"is not a YADE packing"),
+], ids=["text", "empty"])
+def test_a_packing_that_is_not_one(tmp_path, capsys, what, packing, message):
+    p = write(tmp_path, "p.yade.bin", packing)
+    code, err = run(capsys, ["run", write(tmp_path, "c.toml", RVE_CASE.format(packing=p)), "--out",
+                             str(tmp_path / "run")])
+    assert code == 2 and "Traceback" not in err and len(err.splitlines()) == 1, err
+    assert re.search(message, err) and "material.packing" in err, err
+
+
+def test_a_packing_that_is_not_2d(tmp_path, capsys, rve60):
+    free = str(tmp_path / "free_z.yade.bin")  # the same disks, free to move out of the plane
+    code = ("from yade_scripts import dem\nfrom yade_scripts.dem import O\n"
+            f"O.load({rve60!r})\nfor b in O.bodies: b.state.blockedDOFs = ''\nO.save({free!r})\n")
+    subprocess.run([sys.executable, "-c", code], cwd=ROOT, check=True, capture_output=True)
+    code, err = run(capsys, ["run", write(tmp_path, "c.toml", RVE_CASE.format(packing=free)), "--out",
+                             str(tmp_path / "run")])
+    assert code == 2 and "Traceback" not in err and len(err.splitlines()) == 1, err
+    assert "is not a 2D periodic packing of disks" in err and "material.packing" in err, err
+
+
+def test_output_folders(tmp_path, capsys):
+    code, err = run(capsys, ["run", TINY, "--out", "/proc/no/such/folder"])
+    assert code == 2 and "--out /proc/no/such/folder: cannot create the run folder" in err, err
+    used = tmp_path / "used"
+    used.mkdir()
+    (used / "x").write_text("")
+    code, err = run(capsys, ["run", TINY, "--out", str(used)])
+    assert code == 2 and "exists and is not empty" in err, err
+
+
+def test_resume_folders(tmp_path, capsys):
+    out = str(tmp_path / "run")
+    assert main(["run", TINY, "--out", out, "--set", "loading.target=0.004"]) == 0  # checkpoints at 2 and 4
+    capsys.readouterr()
+    code, err = run(capsys, ["run", os.path.join(ROOT, "cases", "demo.toml"), "--resume", out])
+    assert code == 2 and "--resume: the case differs" in err, err
+    code, err = run(capsys, ["run", TINY, "--resume", str(tmp_path / "nothing")])
+    assert code == 2 and "case.toml not found" in err, err
+    # a checkpoint changed after it was written: its checksum says so
+    ck = os.path.join(out, "checkpoint", "step_000004")
+    with open(os.path.join(ck, "fem.npz"), "r+b") as f:
+        f.seek(200)
+        f.write(b"\x00garbage\x00")
+    code, err = run(capsys, ["run", TINY, "--resume", out, "--set", "loading.target=0.005"])
+    assert code == 2 and "is corrupted: fem.npz is changed" in err, err
+    shutil.rmtree(ck)  # as the message says: the one before is used
+    assert main(["run", TINY, "--resume", out, "--set", "loading.target=0.005"]) == 0
