@@ -150,6 +150,9 @@ class Material:
     # 0 = every point runs its RVE
     surrogate_ratio: float = field(_f(0.0, lo=0, hi=1.0))
     surrogate_refresh: float = field(_f(1e-3, lo=0, lo_open=True))
+    # seconds a worker may take to answer before it counts as hung (its RVEs are then restarted
+    # from the last checkpoint); 0: automatic, 20 x the slowest answer so far and at least 120 s
+    reply_timeout: float = field(_f(0.0, lo=0))
     # heterogeneous RVE fields: packing holds "{seed}" and every Gauss point gets one of packing_seeds,
     # drawn by a generator seeded with assignment_seed; () = the one packing file everywhere
     packing_seeds: tuple = field(_list(int))

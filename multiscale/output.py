@@ -101,6 +101,8 @@ class RunOutput:
             fh.write(case_toml)
         os.replace(tmp, os.path.join(directory, "case.toml"))
         if resume_step is None:
+            if os.path.exists(self.gauss_path):  # a run repeated from its start (a worker failed)
+                os.remove(self.gauss_path)
             for path, fields in ((self.record_path, self.columns), (self.residual_path, RESIDUAL_FIELDS)):
                 with open(path, "w", newline="") as fh:
                     csv.writer(fh).writerow(fields)

@@ -24,6 +24,9 @@ log = logging.getLogger("multiscale")
 
 
 SECANT_RANGE = (0.02, 1.0)  # the cheap model's fitted stiffness factor, bounded
+# reply_timeout 0: a worker is hung when it takes this many times the slowest answer so far, and
+# at least the floor (a relaxing RVE may take 20 000 DEM steps; a load reads every packing)
+TIMEOUT_FACTOR, TIMEOUT_FLOOR = 20.0, 120.0
 
 
 class WorkerError(RuntimeError):
@@ -62,7 +65,8 @@ def _project_root():
 class RvePool(Material):
     def __init__(self, packing, n_points, workers=None, dem_steps_per_strain=1e5, min_dem_steps=2,
                  trial_mode="rollback", max_unbalanced=0.02, max_relax_steps=1000, tangent="kr", probe_strain=1e-4, skip_below=0.0,
-                 surrogate_ratio=0.0, surrogate_refresh=1e-3, tangent_refresh="trial", host="127.0.0.1",
+                 surrogate_ratio=0.0, surrogate_refresh=1e-3, tangent_refresh="trial", reply_timeout=0.0,
+                 host="127.0.0.1",
                  start_timeout=120.0, python=None):
         """trial_mode "rollback": every trial starts from the committed state (exact);
         "continue": a trial within a load step continues the previous one, applying only
@@ -85,7 +89,8 @@ class RvePool(Material):
             dem_steps_per_strain=dem_steps_per_strain, min_dem_steps=min_dem_steps, trial_mode=trial_mode,
             max_unbalanced=max_unbalanced, max_relax_steps=max_relax_steps, tangent=tangent,
             probe_strain=probe_strain, skip_strain_change=skip_below, surrogate_ratio=surrogate_ratio,
-            surrogate_refresh=surrogate_refresh, tangent_refresh=tangent_refresh))
+            surrogate_refresh=surrogate_refresh, tangent_refresh=tangent_refresh, reply_timeout=reply_timeout))
+        self.reply_timeout, self._slowest = float(reply_timeout), 0.0
         if tangent_refresh != "trial" and trial_mode != "continue":
             raise cases.CaseError("material.tangent_refresh must be 'trial' unless material.trial_mode is 'continue'")
         self.surrogate_ratio, self.surrogate_refresh = float(surrogate_ratio), float(surrogate_refresh)
@@ -234,11 +239,21 @@ class RvePool(Material):
             except OSError as exc:
                 raise WorkerError(f"{self._describe(w)} is gone ({exc}) during '{op}'") from None
         replies, errors, reports = [None] * len(requests), [], []
+        limit = self.reply_timeout or max(TIMEOUT_FLOOR, TIMEOUT_FACTOR * self._slowest,
+                                          len(self.parts[0]) if op == "load" else 0.0)  # ~1 s per packing
+        t0 = time.monotonic()
         for w in range(len(requests)):
+            sock = self.chans[w].sock
             try:
+                sock.settimeout(max(limit - (time.monotonic() - t0), 1e-3))
                 h, arrays = self.chans[w].recv()
+            except socket.timeout:
+                raise WorkerError(f"{self._describe(w)} did not answer '{op}' within {limit:.0f} s (hung or "
+                                  f"stopped; material.reply_timeout)") from None
             except (protocol.ProtocolError, OSError) as exc:
                 raise WorkerError(f"{self._describe(w)} died during '{op}': {exc}") from None
+            finally:
+                sock.settimeout(None)
             self.pids[w] = h.get("pid", self.pids[w])
             if h.get("op") == "error":
                 errors.append(f"{self._describe(w)}: {h.get('error')}")
@@ -248,6 +263,7 @@ class RvePool(Material):
             replies[w] = (h, arrays)
         if errors:
             raise WorkerError(f"'{op}' failed: " + "; ".join(errors), reports)
+        self._slowest = max(self._slowest, time.monotonic() - t0)
         return replies
 
     def _check_timestep(self, reply, paths):

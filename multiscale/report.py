@@ -59,6 +59,7 @@ def run_record(run_dir, n_points):
         "residual_max": float(np.nanmax(rec["residual"])), "residual_median": float(np.nanmedian(rec["residual"])),
         "residual_median_post_peak": float(np.nanmedian(rec["residual"][peak + 1:])) if peak + 1 < len(s) else 0.0,
         "resumes": len(extra.get("resumes", [])), "resume_changes": extra.get("resumes", []),
+        "worker_restarts": extra.get("restarts", []),
     }
     if segs:
         out["load_balance"] = [round(g["load_balance"], 3) for g in segs if "load_balance" in g]

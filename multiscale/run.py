@@ -84,7 +84,8 @@ def build_material(case, problem, n_points):
                        min_dem_steps=m.min_dem_steps, trial_mode=m.trial_mode, max_unbalanced=m.max_unbalanced,
                        max_relax_steps=m.max_relax_steps, tangent=m.tangent, probe_strain=m.probe_strain,
                        skip_below=m.skip_strain_change, surrogate_ratio=m.surrogate_ratio,
-                       surrogate_refresh=m.surrogate_refresh, tangent_refresh=m.tangent_refresh)
+                       surrogate_refresh=m.surrogate_refresh, tangent_refresh=m.tangent_refresh,
+                       reply_timeout=m.reply_timeout)
     except ValueError as exc:  # e.g. a packing whose time step is unstable
         raise CaseError(f"material.packing: {exc}") from exc
     log.info("RVE pool: %d RVEs on %d workers (process groups %s)", n_points, pool.n_workers,
@@ -108,14 +109,50 @@ def packing_paths(m, n_points):
     return paths
 
 
+MAX_WORKER_RESTARTS = 5  # per run: more failures than this are not bad luck
+
+
 def run_case(case, out_dir, resume=False, material=None, console=True, changed=None):
     """Run (or, with resume, continue from out_dir/checkpoint) a case into out_dir; returns the
     final solver.State. A material passed in is used instead of build_material and not closed.
     changed: on resume, {key: [before, now]} of the case values the resume changed (recorded in
-    run_summary.json's "resumes")."""
-    from multiscale.output import RunOutput, remove_logging, setup_logging
+    run_summary.json's "resumes").
+
+    An RVE worker that dies or hangs costs the steps since the last checkpoint, not the run: the
+    pool is started afresh, the run goes back to that checkpoint (or to the start) and repeats
+    the steps since, which give the same numbers bit for bit (the workers continue from the
+    packings a checkpoint wrote). A second failure in the same step stops the run."""
+    from multiscale.output import remove_logging, setup_logging
+    from multiscale.pool import WorkerError
     os.makedirs(out_dir, exist_ok=True)
     handlers = setup_logging(out_dir, console)
+    failed_at = None
+    try:
+        for attempt in range(MAX_WORKER_RESTARTS + 1):
+            try:
+                return _run_once(case, out_dir, resume, material, changed)
+            except WorkerError as exc:
+                step = getattr(exc, "step", None)
+                if material is not None or step == failed_at or attempt == MAX_WORKER_RESTARTS:
+                    raise
+                failed_at, resume = step, "restart"
+                back = checkpoint.latest_checkpoint(os.path.join(out_dir, "checkpoint"))
+                log.warning("step %s: %s; starting the RVE workers afresh and repeating the run from %s", step, exc,
+                            back or "its start")
+                _record_event(out_dir, "restarts", {"step": step, "cause": str(exc), "from": _relative(back)})
+    finally:
+        remove_logging(handlers)
+
+
+def _relative(path):
+    return None if path is None else os.path.relpath(path)
+
+
+def _run_once(case, out_dir, resume, material, changed):
+    """One pass of run_case; resume "restart" continues from the latest checkpoint, if any,
+    without counting as a resume."""
+    from multiscale.output import RunOutput
+    from multiscale.pool import WorkerError
     own_material = material is None
     output = None
     try:
@@ -124,10 +161,10 @@ def run_case(case, out_dir, resume=False, material=None, console=True, changed=N
             material = build_material(case, problem, model.n_points)
         checkpoint_dir = os.path.join(out_dir, "checkpoint")
         state = None
-        if resume:
-            path = checkpoint.latest_checkpoint(checkpoint_dir)
-            if path is None:
-                raise CaseError(f"--resume: no checkpoint in {checkpoint_dir}")
+        path = checkpoint.latest_checkpoint(checkpoint_dir) if resume else None
+        if resume is True and path is None:
+            raise CaseError(f"--resume: no checkpoint in {checkpoint_dir}")
+        if path is not None:
             try:
                 state = checkpoint.load_checkpoint(path, model, material)
             except checkpoint.CheckpointError as exc:
@@ -135,28 +172,28 @@ def run_case(case, out_dir, resume=False, material=None, console=True, changed=N
             log.info("resuming from %s (step %d, %s %.5f)", path, state.step, problem.load_name, state.load)
             lo = case.loading
             finished = lo.target - state.load <= 1e-9 * lo.increment or (lo.steps and state.step >= lo.steps)
-            if not finished:  # re-running a finished run (make paper again) is not a resume
-                _record_resume(out_dir, state.step, changed or {})
+            if resume is True and not finished:  # re-running a finished run (make paper again) is not a resume
+                _record_event(out_dir, "resumes", {"from_step": int(state.step), "changed": changed or {}})
         output = RunOutput(out_dir, case, cases.to_toml(case), problem, model, None if state is None else state.step)
         lo = case.loading
         log.info("run %s: %s; %d Gauss points, increment %g, target %g of %s", out_dir, problem.describe(),
                  model.n_points, lo.increment, lo.target, problem.load_name)
         started, output_seconds, final = time.perf_counter(), [0.0], [state]
 
-        def on_step(*args):
+        def on_step(model_, material_, state_, *rest):
             t = time.perf_counter()
-            output.write_step(*args)
-            output_seconds[0] += time.perf_counter() - t
-
-        def on_step_all(model_, material_, state_, *rest):
             final[0] = state_
-            on_step(model_, material_, state_, *rest)
+            output.write_step(model_, material_, state_, *rest)
+            output_seconds[0] += time.perf_counter() - t
 
         try:
             return solver.run(problem, model, material, case.newton, lo.increment, target=lo.target,
-                              n_steps=lo.steps or None, state=state, on_step=on_step_all,
+                              n_steps=lo.steps or None, state=state, on_step=on_step,
                               on_iteration=output.log_iteration, checkpoint_dir=checkpoint_dir,
                               checkpoint_every=case.output.checkpoint_every)
+        except WorkerError as exc:
+            exc.step = (final[0].step if final[0] is not None else 0) + 1  # the step it failed in
+            raise
         finally:
             total = time.perf_counter() - started
             _log_time_split(material, total, output_seconds[0])
@@ -166,7 +203,6 @@ def run_case(case, out_dir, resume=False, material=None, console=True, changed=N
             output.close()
         if own_material and material is not None:
             material.close()
-        remove_logging(handlers)
 
 
 SUMMARY = "run_summary.json"
@@ -187,9 +223,10 @@ def _write_json(path, data):
     os.replace(tmp, path)
 
 
-def _record_resume(out_dir, step, changed):
+def _record_event(out_dir, kind, event):
+    """Append to run_summary.json's "resumes" or "restarts"."""
     summary = _read_summary(out_dir)
-    summary.setdefault("resumes", []).append({"from_step": int(step), "changed": changed})
+    summary.setdefault(kind, []).append(event)
     _write_json(os.path.join(out_dir, SUMMARY), summary)
 
 

@@ -1,6 +1,8 @@
 """The FEM driving real YADE workers on a tiny case, through the command line."""
 import csv
+import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -103,25 +105,34 @@ def test_resume_equals_uninterrupted(tiny_case, tmp_path):
     same_history(full, part)
 
 
+def _continue_case(tmp_path, packing, target=0.006, trials="continue", extra=""):
+    case = tmp_path / "c.toml"
+    case.write_text(TINY.format(target=target, packing=packing).replace(
+        "[material]", f"[material]\ntrial_mode = \"{trials}\"\n{extra}") + f"""
+[newton]
+predictor = "{'previous' if trials == 'continue' else 'none'}"
+""")
+    return case
+
+
+def _wait_for_step(proc, run, step):
+    deadline, log = time.time() + 120, run / "residuals.csv"
+    while not (log.exists() and any(r.startswith(f"{step},") for r in log.read_text().splitlines())):
+        assert time.time() < deadline and proc.poll() is None, f"the run did not reach step {step}"
+        time.sleep(0.05)
+
+
 @pytest.mark.parametrize("trials", ["rollback", "continue"])
 def test_kill_9_of_the_driver_mid_step_then_resume_is_bitwise_the_undisturbed_run(tmp_path, rve100, trials):
     """Every worker continues from the packing files it just wrote at a checkpoint (a scene in
     memory holds collider state that O.save leaves out), so a resume sees what the run saw."""
-    case = tmp_path / "c.toml"
-    case.write_text(TINY.format(target=0.006, packing=rve100) + f"""
-[newton]
-predictor = "{'previous' if trials == 'continue' else 'none'}"
-""" .replace("[material]", f"[material]\ntrial_mode = \"{trials}\""))
+    case = _continue_case(tmp_path, rve100, trials=trials)
     full, part = tmp_path / "full", tmp_path / "part"
     assert run_cli(str(case), "--out", str(full)).returncode == 0
     proc = subprocess.Popen([sys.executable, "-m", "multiscale", "run", str(case), "--out", str(part)], cwd=ROOT,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    log = part / "residuals.csv"
-    try:  # kill it inside step 3, after the checkpoint of step 2 and an iteration of step 3
-        deadline = time.time() + 120
-        while not (log.exists() and any(r.startswith("3,") for r in log.read_text().splitlines())):
-            assert time.time() < deadline and proc.poll() is None
-            time.sleep(0.05)
+    try:  # killed inside step 3, after the checkpoint of step 2 and an iteration of step 3
+        _wait_for_step(proc, part, 3)
         proc.send_signal(signal.SIGKILL)
         proc.wait(10)
     finally:
@@ -131,6 +142,34 @@ predictor = "{'previous' if trials == 'continue' else 'none'}"
     # (without the reload at checkpoints these differ from step 4 on, by 1e-13 and growing)
     r = run_cli(str(case), "--resume", str(part))
     assert r.returncode == 0, r.stderr
+    same_history(full, part)
+
+
+@pytest.mark.parametrize("fault", ["SIGKILL", "SIGSTOP"])
+def test_a_dead_or_hung_worker_costs_steps_not_the_run(tmp_path, rve100, fault):
+    """A worker killed (or stopped: it stops answering) in step 3: the pool starts afresh, the run
+    goes back to the checkpoint of step 2, finishes, and is bitwise the undisturbed run."""
+    from conftest import alive_groups
+    case = _continue_case(tmp_path, rve100, extra="reply_timeout = 5")
+    full, part = tmp_path / "full", tmp_path / "part"
+    assert run_cli(str(case), "--out", str(full)).returncode == 0
+    proc = subprocess.Popen([sys.executable, "-m", "multiscale", "run", str(case), "--out", str(part)], cwd=ROOT,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        _wait_for_step(proc, part, 3)
+        groups = [int(g) for g in re.search(r"process groups ([\d ]+)", (part / "run.log").read_text()).group(1).split()]
+        os.killpg(groups[1], getattr(signal, fault))
+        assert proc.wait(180) == 0, proc.stderr.read()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    text = (part / "run.log").read_text()
+    assert "starting the RVE workers afresh and repeating the run from" in text
+    assert ("died during" if fault == "SIGKILL" else "did not answer") in text
+    assert alive_groups(groups) == set()  # the old workers, stopped ones included, are gone
+    with open(part / "run_summary.json") as f:
+        restarts = json.load(f)["restarts"]
+    assert len(restarts) == 1 and restarts[0]["step"] in (3, 4) and restarts[0]["from"].endswith("step_000002")
     same_history(full, part)
 
 
