@@ -11,7 +11,7 @@ WORKERS ?= 0
 SEEDS ?= 1 2 3 4 5
 PARTICLES ?= 100
 
-.PHONY: setup test demo rve rve-seeds rve-biaxial bench-rve stability biaxial-smooth biaxial-rough paper figures \
+.PHONY: setup test fuzz demo rve rve-seeds rve-biaxial bench-rve stability biaxial-smooth biaxial-rough paper figures \
         speed-accuracy meshes footing footing-elastic footing-fidelity heterogeneous test-debian13 clean
 
 setup: .venv/.installed
@@ -28,6 +28,10 @@ setup: .venv/.installed
 
 test: setup
 	$(PY) -m pytest -q
+
+# the wire fuzzer, long run (a short one is part of make test): framing, a live worker, the accept
+fuzz: rve/rve_100.yade.bin
+	$(PY) -m bench.fuzz --frames 20000
 
 # RVE packings: rve/rve_N.yade.bin holds N disks (seeded; metadata beside it in .json)
 rve/rve_%.yade.bin: | setup

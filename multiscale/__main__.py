@@ -14,6 +14,7 @@ import time
 
 from multiscale import cases, solver
 from multiscale.cases import CaseError
+from multiscale.checkpoint import DiskFull
 from multiscale.pool import WorkerError
 from multiscale.run import run_case
 
@@ -148,6 +149,10 @@ def main(argv=None):
     except solver.Stopped as exc:
         print(f"stopped: {exc}", file=sys.stderr)
         return EXIT_STOPPED
+    except DiskFull as exc:
+        print(f"error: {exc}: nothing of it was written; free some space and --resume (results up to the last "
+              "completed step are valid)", file=sys.stderr)
+        return 1
     except OSError as exc:  # a full disk, a folder taken away: what was written before stays valid
         print(f"error: cannot write {exc.filename or 'the run files'}: {exc.strerror or exc}; results up to the "
               "last completed step are valid (--resume continues from the last checkpoint)", file=sys.stderr)

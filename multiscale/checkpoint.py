@@ -18,6 +18,28 @@ class CheckpointError(ValueError):
     """A checkpoint that cannot be trusted (a file missing or changed since it was written)."""
 
 
+class DiskFull(RuntimeError):
+    """Too little free space left to write the next step's files whole."""
+
+
+OUTPUT_MARGIN = 50e6  # bytes a step's output (rows, gauss.h5, fields) may need, with room to spare
+
+
+def check_space(directory, checkpoint_due):
+    """Raise DiskFull, before anything is written, when the run folder's file system has less free
+    space than the step's output and (when one is due) a checkpoint as large as the newest one need:
+    a file cut short by a full disk is what this avoids (HDF5 does not survive it)."""
+    need = OUTPUT_MARGIN
+    newest = latest_checkpoint(directory)
+    if checkpoint_due and newest is not None:
+        need += 1.2 * sum(os.path.getsize(os.path.join(newest, f)) for f in os.listdir(newest))
+    probe = directory if os.path.isdir(directory) else os.path.dirname(os.path.abspath(directory))
+    free = shutil.disk_usage(probe).free
+    if free < need:
+        raise DiskFull(f"only {free / 1e6:.0f} MB free where the run writes ({probe}); the next step needs about "
+                       f"{need / 1e6:.0f} MB")
+
+
 def _sha256(path):
     h = hashlib.sha256()
     with open(path, "rb") as f:

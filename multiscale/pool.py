@@ -27,6 +27,10 @@ SECANT_RANGE = (0.02, 1.0)  # the cheap model's fitted stiffness factor, bounded
 # reply_timeout 0: a worker is hung when it takes this many times the slowest answer so far, and
 # at least the floor (a relaxing RVE may take 20 000 DEM steps; a load reads every packing)
 TIMEOUT_FACTOR, TIMEOUT_FLOOR = 20.0, 120.0
+HANDSHAKE_TIMEOUT = 5.0  # s for a connecting worker to prove the secret
+# the largest strain component one trial may carry: a diverging iterate would otherwise have every
+# RVE run k x strain DEM steps (a smaller increment is the cure)
+MAX_TRIAL_STRAIN = 0.5
 
 
 class WorkerError(RuntimeError):
@@ -196,7 +200,8 @@ class RvePool(Material):
                     sock, _ = lsock.accept()
                 except socket.timeout:
                     continue
-                sock.settimeout(timeout)
+                # a peer that connects and says nothing holds the accept loop this long at most
+                sock.settimeout(min(HANDSHAKE_TIMEOUT, max(left, 0.1)))
                 sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
                 chan = protocol.Channel(sock)
                 try:
@@ -278,6 +283,11 @@ class RvePool(Material):
     # --- material interface ---
     def evaluate(self, dstrain):
         de = check_strain_increment(dstrain, self.n_points)
+        big = largest_component(de)
+        if big.max() > MAX_TRIAL_STRAIN:
+            i = int(np.argmax(big))
+            raise TrialError(f"a strain increment of {big[i]:.3g} at Gauss point {i} (more than {MAX_TRIAL_STRAIN} "
+                             "in one trial)")
         t0 = time.perf_counter()
         head = {"continue": self.trial_mode == "continue" and not self._fresh}
         if self.surrogate_ratio > 0:

@@ -11,6 +11,7 @@
   <case>/                  the run's platen.csv, resolved case.toml and run_summary.json
 """
 import csv
+import dataclasses
 import json
 import math
 import os
@@ -28,6 +29,16 @@ def _final_checkpoint(run_dir):
     d = os.path.join(run_dir, "checkpoint")
     steps = sorted(s for s in os.listdir(d) if s.startswith("step_")) if os.path.isdir(d) else []
     return os.path.join(d, steps[-1]) if steps else None
+
+
+def portable_case(path):
+    """A run's resolved case.toml with its file paths relative to the current folder (the project
+    root, where make runs): what is committed names no folder of the machine it ran on."""
+    case = cases.load(path)
+    rel = lambda p: os.path.relpath(p) if p else p  # noqa: E731
+    case = dataclasses.replace(case, problem=dataclasses.replace(case.problem, mesh_file=rel(case.problem.mesh_file)),
+                               material=dataclasses.replace(case.material, packing=rel(case.material.packing)))
+    return cases.to_toml(case)
 
 
 def dem_passes(run_dir, n_points, dem_steps):
@@ -107,9 +118,11 @@ def paper_figures(smooth, rough, element, out, nx=8, width=0.05):
     summary = {name: case_summary(d, nx, width) for name, d in runs.items()}
     for name, d in runs.items():  # the small per-run files, committed beside the figures
         os.makedirs(os.path.join(out, name), exist_ok=True)
-        for f in ("platen.csv", "case.toml", "run_summary.json"):
+        for f in ("platen.csv", "run_summary.json"):
             if os.path.isfile(os.path.join(d, f)):
                 shutil.copyfile(os.path.join(d, f), os.path.join(out, name, f))
+        with open(os.path.join(out, name, "case.toml"), "w") as f:
+            f.write(portable_case(os.path.join(d, "case.toml")))
     curves = [(f"FEMxDEM, {n} platens", *analysis.platen_curve(d)) for n, d in runs.items()]
     el_csv = os.path.join(element, "element_test.csv") if element else None
     if el_csv and os.path.isfile(el_csv):

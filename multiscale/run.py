@@ -178,11 +178,13 @@ def _run_once(case, out_dir, resume, material, changed):
         lo = case.loading
         log.info("run %s: %s; %d Gauss points, increment %g, target %g of %s", out_dir, problem.describe(),
                  model.n_points, lo.increment, lo.target, problem.load_name)
-        started, output_seconds, final = time.perf_counter(), [0.0], [state]
+        started, output_seconds, final, first = time.perf_counter(), [0.0], [state], [None]
 
         def on_step(model_, material_, state_, *rest):
             t = time.perf_counter()
             final[0] = state_
+            if first[0] is None:  # resources after the first step, to compare with the end
+                first[0] = (state_.step, resources(material_))
             output.write_step(model_, material_, state_, *rest)
             output_seconds[0] += time.perf_counter() - t
 
@@ -197,7 +199,8 @@ def _run_once(case, out_dir, resume, material, changed):
         finally:
             total = time.perf_counter() - started
             _log_time_split(material, total, output_seconds[0])
-            _write_run_summary(out_dir, material, total, output_seconds[0], final[0])
+            growth = _log_resources(first[0], final[0], material)
+            _write_run_summary(out_dir, material, total, output_seconds[0], final[0], growth)
     finally:
         if output is not None:
             output.close()
@@ -230,7 +233,7 @@ def _record_event(out_dir, kind, event):
     _write_json(os.path.join(out_dir, SUMMARY), summary)
 
 
-def _write_run_summary(out_dir, material, total, output_seconds, state):
+def _write_run_summary(out_dir, material, total, output_seconds, state, growth=None):
     """run_summary.json: the time split of each segment of the run (a resume starts a new one) and
     every resume with what it changed; the per-step numbers are in the record file."""
     summary = _read_summary(out_dir)
@@ -241,8 +244,52 @@ def _write_run_summary(out_dir, material, total, output_seconds, state):
         seg.update(t, workers=material.n_workers)  # wall_seconds: the driver waiting for RVE trials
         if t["trial_seconds_max"] > 0:  # 1: every worker busy while the slowest ran
             seg["load_balance"] = t["trial_seconds"] / (material.n_workers * t["trial_seconds_max"])
+    if growth:
+        seg["resources"] = growth
     summary.setdefault("segments", []).append(seg)
     _write_json(os.path.join(out_dir, SUMMARY), summary)
+
+
+def _proc_stat(pid):
+    """(state, ppid, pgrp, rss bytes) of a process, or None if it is gone."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            fields = f.read().rsplit(")", 1)[1].split()
+    except OSError:
+        return None
+    return fields[0], int(fields[1]), int(fields[2]), int(fields[21]) * os.sysconf("SC_PAGE_SIZE")
+
+
+def resources(material):
+    """Open files and resident memory of the driver, memory of the RVE workers' process groups,
+    and the driver's defunct children: what a long run must not accumulate."""
+    groups = {p.pid for p in getattr(material, "procs", [])}
+    me, workers, defunct = os.getpid(), 0, 0
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            st = _proc_stat(int(d))
+            if st is None:
+                continue
+            defunct += st[0] == "Z" and st[1] == me
+            workers += st[3] if st[2] in groups else 0
+    return {"open_files": len(os.listdir("/proc/self/fd")), "driver_bytes": _proc_stat(me)[3],
+            "worker_bytes": workers, "defunct": defunct}
+
+
+def _log_resources(first, state, material):
+    """Log (and return) the change of resources() from the first step to the last."""
+    if first is None or state is None or state.step <= first[0]:
+        return None
+    step0, a = first
+    b = resources(material)
+    n = state.step - step0
+    growth = {"steps": n, "first": a, "last": b}
+    log.info("resources over steps %d-%d: driver open files %d -> %d, memory %.0f -> %.0f MB (%+.2f MB per step); "
+             "RVE workers %.0f -> %.0f MB (%+.2f MB per step); defunct processes %d", step0, state.step,
+             a["open_files"], b["open_files"], a["driver_bytes"] / 1e6, b["driver_bytes"] / 1e6,
+             (b["driver_bytes"] - a["driver_bytes"]) / 1e6 / n, a["worker_bytes"] / 1e6, b["worker_bytes"] / 1e6,
+             (b["worker_bytes"] - a["worker_bytes"]) / 1e6 / n, b["defunct"])
+    return growth
 
 
 def _log_time_split(material, total, output_seconds):

@@ -15,7 +15,7 @@ import time
 import numpy as np
 
 from multiscale.cases import Newton
-from multiscale.checkpoint import save_checkpoint
+from multiscale.checkpoint import check_space, save_checkpoint
 from multiscale.material import MaterialError, TrialError
 
 log = logging.getLogger("multiscale")
@@ -266,6 +266,8 @@ def run(problem, model, material, settings, increment, target=None, n_steps=None
                 raise Stopped(f"signal {_stop['signal']}")
             t0 = time.time()
             step = state.step + 1
+            if checkpoint_dir is not None:  # stop before a write could be cut short
+                check_space(checkpoint_dir, bool(checkpoint_every) and step % checkpoint_every == 0)
             h = state.step_size
             if target is not None:
                 h = min(h, target - state.load)
@@ -321,6 +323,7 @@ def run(problem, model, material, settings, increment, target=None, n_steps=None
                      step, name.replace("_", " "), state.load, result.iterations, result.residual, cutbacks, shown,
                      elapsed, eta)
     except Stopped as exc:
+        _stop["signal"] = None  # answered: a later run in this process starts afresh
         material.rollback()
         where = "no checkpoint written (output.checkpoint_every is 0)"
         if checkpoint_dir is not None and checkpoint_every:

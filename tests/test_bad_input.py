@@ -107,3 +107,30 @@ def test_resume_folders(tmp_path, capsys):
     assert code == 2 and "is corrupted: fem.npz is changed" in err, err
     shutil.rmtree(ck)  # as the message says: the one before is used
     assert main(["run", TINY, "--resume", out, "--set", "loading.target=0.005"]) == 0
+
+
+def test_a_nearly_full_disk_stops_before_writing_and_loses_nothing(tmp_path, capsys, monkeypatch):
+    from collections import namedtuple
+
+    from multiscale import checkpoint
+    full, part = str(tmp_path / "full"), str(tmp_path / "part")
+    assert main(["run", TINY, "--out", full]) == 0
+    capsys.readouterr()
+    real, calls = shutil.disk_usage, [0]
+    usage = namedtuple("usage", "total used free")
+
+    def filling(path):  # plenty for three steps, then 10 MB
+        calls[0] += 1
+        return real(path) if calls[0] <= 3 else usage(1e9, 1e9 - 10e6, 10e6)
+
+    monkeypatch.setattr(checkpoint.shutil, "disk_usage", filling)
+    code, err = run(capsys, ["run", TINY, "--out", part])
+    last = err.splitlines()[-1]  # after the run's progress lines
+    assert code == 1 and "only 10 MB free" in last and "nothing of it was written" in last and "Traceback" not in err
+    monkeypatch.setattr(checkpoint.shutil, "disk_usage", real)
+    with open(os.path.join(part, "platen.csv")) as f:
+        assert len(f.read().splitlines()) == 1 + 3  # the header and the three steps done
+    assert main(["run", TINY, "--resume", part]) == 0
+    with open(os.path.join(full, "platen.csv")) as a, open(os.path.join(part, "platen.csv")) as b:
+        strip = lambda rows: [r.rsplit(",", 1)[0] for r in rows]  # noqa: E731 (all but the wall time)
+        assert strip(a.read().splitlines()) == strip(b.read().splitlines())

@@ -11,6 +11,7 @@ import time
 import numpy as np
 import pytest
 
+from bench import fuzz
 from conftest import ROOT, alive_groups
 from multiscale import cases, protocol
 from multiscale.pool import RvePool, WorkerError
@@ -18,23 +19,8 @@ from multiscale.pool import RvePool, WorkerError
 STEP = np.array([0.0, -1e-3, 0.0])
 
 
-def raw_worker(secret_for_worker):
-    """A listening socket and one worker process started by hand."""
-    lsock = socket.socket()
-    lsock.bind(("127.0.0.1", 0))
-    lsock.listen(1)
-    env = dict(os.environ, **{protocol.SECRET_ENV: secret_for_worker, "PYTHONPATH": ROOT})
-    proc = subprocess.Popen([sys.executable, "-m", "yade_scripts.rve_worker", "--connect",
-                             "%s:%d" % lsock.getsockname(), "--worker", "0"], env=env,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True)
-    lsock.settimeout(60)
-    sock, _ = lsock.accept()
-    lsock.close()
-    return protocol.Channel(sock), proc
-
-
 def test_wrong_secret_is_refused():
-    chan, proc = raw_worker(protocol.new_secret())
+    chan, proc = fuzz.raw_worker(protocol.new_secret())
     with pytest.raises(protocol.ProtocolError, match="wrong secret"):
         protocol.driver_handshake(chan, protocol.new_secret())
     assert proc.wait(30) == 2
@@ -43,7 +29,7 @@ def test_wrong_secret_is_refused():
 
 def test_bad_requests_get_clear_errors_and_garbage_ends_the_worker(rve60):
     secret = protocol.new_secret()
-    chan, proc = raw_worker(secret)
+    chan, proc = fuzz.raw_worker(secret)
     try:
         protocol.driver_handshake(chan, secret)
         chan.send({"op": "load", "id": 1, "paths": [rve60, rve60]})
@@ -276,32 +262,6 @@ def test_ctrl_c_leaves_no_orphans(rve60):
             proc.kill()
 
 
-def _listening(pids):
-    """Local addresses (ip, port) of the TCP sockets in LISTEN state held by the given processes."""
-    inodes = set()
-    for pid in pids:
-        try:
-            for fd in os.listdir(f"/proc/{pid}/fd"):
-                target = os.readlink(f"/proc/{pid}/fd/{fd}")
-                if target.startswith("socket:["):
-                    inodes.add(target[8:-1])
-        except OSError:  # gone meanwhile
-            continue
-    found = []
-    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
-        with open(table) as f:
-            for line in f.readlines()[1:]:
-                cols = line.split()
-                if cols[3] == "0A" and cols[9] in inodes:  # 0A: LISTEN
-                    ip, port = cols[1].split(":")
-                    raw = bytes.fromhex(ip)
-                    # the kernel prints each 32-bit word in host (little-endian) order
-                    raw = b"".join(raw[i:i + 4][::-1] for i in range(0, len(raw), 4))
-                    found.append((socket.inet_ntop(socket.AF_INET if len(raw) == 4 else socket.AF_INET6, raw),
-                                  int(port, 16)))
-    return found
-
-
 def _family(root):
     """root and every process descended from it."""
     parent = {}
@@ -349,7 +309,7 @@ trial_mode = "continue"
         groups = [int(g) for g in re.search(r"process groups ([\d ]+)", log.read_text()).group(1).split()]
         assert alive_groups(groups) == set(groups)
         # nobody in: no process of the run (driver, its children, the workers) listens beyond loopback
-        listening = _listening(_family(proc.pid) | _family(groups[0]) | _family(groups[1]))
+        listening = fuzz.listening(_family(proc.pid) | _family(groups[0]) | _family(groups[1]))
         assert all(ip in ("127.0.0.1", "::1") for ip, _ in listening), listening
         proc.terminate()
         assert proc.wait(60) == 3  # stopped at the next iteration, the last converged state saved

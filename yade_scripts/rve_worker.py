@@ -31,6 +31,7 @@ from multiscale import cases, protocol
 
 
 RELAX_CHUNK = 10  # DEM steps between two equilibrium checks while relaxing
+MAX_STRAIN = 1.0  # the largest Mandel component a trial may carry (the driver stops at 0.5)
 
 
 class RequestError(Exception):
@@ -143,6 +144,8 @@ class Worker:
             raise RequestError(f"trial: 'dstrain' must be a float array of shape ({len(self.scenes)}, 3), got {shape}")
         if not np.all(np.isfinite(de)):
             raise RequestError("trial: 'dstrain' contains NaN or inf")
+        if np.abs(de).max(initial=0.0) > MAX_STRAIN:  # k x strain DEM steps: it would never end
+            raise RequestError(f"trial: 'dstrain' holds a component above {MAX_STRAIN} (one trial)")
         return de
 
     def _probe_tangent(self, rves, direction):
