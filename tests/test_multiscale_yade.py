@@ -78,6 +78,12 @@ def test_tiny_case_converges_and_compresses(tiny_case):
     log = (out / "run.log").read_text()
     assert "step    3" in log and "ETA" in log and "iter" in log
     assert os.path.isfile(out / "fields.xdmf") and os.path.isfile(out / "case.toml")
+    # the closing lines: where the time went, and what the run holds at its end against its first step
+    grown = re.search(r"resources over steps 1-3: driver open files (\d+) -> (\d+), .* defunct processes (\d+)", log)
+    assert grown and grown.group(1) == grown.group(2) and grown.group(3) == "0", log[-600:]
+    with open(out / "run_summary.json") as f:
+        seg = json.load(f)["segments"][-1]
+    assert seg["resources"]["last"]["worker_bytes"] > 0 and 0 < seg["load_balance"] <= 1
 
 
 def same_history(full, part):
