@@ -280,6 +280,40 @@ def _family(root):
     return family
 
 
+def test_a_second_signal_stops_at_once_and_leaves_no_orphans(tmp_path, rve60):
+    case = tmp_path / "c.toml"
+    case.write_text(f"""
+[problem]
+type = "biaxial"
+nx = 2
+ny = 1
+[loading]
+target = 0.5
+[material]
+type = "rve"
+packing = "{rve60}"
+workers = 2
+trial_mode = "continue"
+""")
+    log = tmp_path / "run" / "run.log"
+    proc = subprocess.Popen([sys.executable, "-m", "multiscale", "run", str(case), "--out", str(tmp_path / "run")],
+                            cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.time() + 120
+        while not (log.exists() and "step    2 " in log.read_text()):
+            assert time.time() < deadline and proc.poll() is None, "the run did not reach step 2"
+            time.sleep(0.2)
+        groups = [int(g) for g in re.search(r"process groups ([\d ]+)", log.read_text()).group(1).split()]
+        proc.send_signal(signal.SIGUSR1)  # the warning signal first ...
+        proc.send_signal(signal.SIGTERM)  # ... then the scheduler's SIGTERM before the run got to stop
+        # the first asks for a stop at the next Newton iteration; the second comes long before it
+        assert proc.wait(60) == 128 + signal.SIGTERM
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert alive_groups(groups) == set()
+
+
 def test_sigterm_stops_a_run_and_its_workers(tmp_path, rve60):
     """Batch schedulers send SIGTERM: the run stops at its next iteration, checkpoints the last
     converged step and exits 3; the pool stops its workers, files stay whole. While it runs, no
