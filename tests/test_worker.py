@@ -126,6 +126,10 @@ def test_initial_tangent_is_kept_and_a_torn_rve_is_a_trial_error(rve60):
         np.testing.assert_array_equal(pool.tangent, loaded)
         with pytest.raises(TrialError, match="lost every contact.*Gauss point 1"):
             pool.evaluate(np.array([[0.0, 0.0, 0.0], [0.05, 0.05, 0.0]]))
+        pool.rollback()
+        # a diverging iterate is a failed attempt (cut back), never k x strain DEM steps per RVE
+        with pytest.raises(TrialError, match=r"strain increment of 0\.6 at Gauss point 0 \(more than 0\.5"):
+            pool.evaluate(np.array([[0.0, -0.6, 0.0], [0.0, 0.0, 0.0]]))
         pool.rollback()  # the committed state is intact: the next trial works
         s2, _ = pool.evaluate(np.tile(STEP, (2, 1)))
         assert np.all(np.isfinite(s2)) and pool.diagnostics["contacts"].min() > 0
