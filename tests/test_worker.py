@@ -284,7 +284,8 @@ def _family(root):
     return family
 
 
-def test_a_second_signal_stops_at_once_and_leaves_no_orphans(tmp_path, rve60):
+def _long_run_at_step_2(tmp_path, rve60):
+    """A run of a tiny case with far to go, once it has finished step 2: (process, worker groups)."""
     case = tmp_path / "c.toml"
     case.write_text(f"""
 [problem]
@@ -302,12 +303,18 @@ trial_mode = "continue"
     log = tmp_path / "run" / "run.log"
     proc = subprocess.Popen([sys.executable, "-m", "multiscale", "run", str(case), "--out", str(tmp_path / "run")],
                             cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    while not (log.exists() and "step    2 " in log.read_text()):
+        if time.time() > deadline or proc.poll() is not None:
+            proc.kill()
+            raise AssertionError("the run did not reach step 2")
+        time.sleep(0.2)
+    return proc, [int(g) for g in re.search(r"process groups ([\d ]+)", log.read_text()).group(1).split()]
+
+
+def test_a_second_signal_stops_at_once_and_leaves_no_orphans(tmp_path, rve60):
+    proc, groups = _long_run_at_step_2(tmp_path, rve60)
     try:
-        deadline = time.time() + 120
-        while not (log.exists() and "step    2 " in log.read_text()):
-            assert time.time() < deadline and proc.poll() is None, "the run did not reach step 2"
-            time.sleep(0.2)
-        groups = [int(g) for g in re.search(r"process groups ([\d ]+)", log.read_text()).group(1).split()]
         proc.send_signal(signal.SIGUSR1)  # the warning signal first ...
         proc.send_signal(signal.SIGTERM)  # ... then the scheduler's SIGTERM before the run got to stop
         # the first asks for a stop at the next Newton iteration; the second comes long before it
@@ -322,29 +329,8 @@ def test_sigterm_stops_a_run_and_its_workers(tmp_path, rve60):
     """Batch schedulers send SIGTERM: the run stops at its next iteration, checkpoints the last
     converged step and exits 3; the pool stops its workers, files stay whole. While it runs, no
     process of it listens on anything but loopback (OpenMPI's singleton included)."""
-    case = tmp_path / "c.toml"
-    case.write_text(f"""
-[problem]
-type = "biaxial"
-nx = 2
-ny = 1
-[loading]
-target = 0.5
-[material]
-type = "rve"
-packing = "{rve60}"
-workers = 2
-trial_mode = "continue"
-""")
-    log = tmp_path / "run" / "run.log"
-    proc = subprocess.Popen([sys.executable, "-m", "multiscale", "run", str(case), "--out", str(tmp_path / "run")],
-                            cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    proc, groups = _long_run_at_step_2(tmp_path, rve60)
     try:
-        deadline = time.time() + 120
-        while not (log.exists() and "step    2 " in log.read_text()):
-            assert time.time() < deadline and proc.poll() is None, "the run did not reach step 2"
-            time.sleep(0.2)
-        groups = [int(g) for g in re.search(r"process groups ([\d ]+)", log.read_text()).group(1).split()]
         assert alive_groups(groups) == set(groups)
         # nobody in: no process of the run (driver, its children, the workers) listens beyond loopback
         listening = fuzz.listening(_family(proc.pid) | _family(groups[0]) | _family(groups[1]))
