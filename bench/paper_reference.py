@@ -16,6 +16,7 @@ import sys
 
 import numpy as np
 
+from bench.speed_accuracy import _band_input
 from multiscale import analysis, report
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -41,9 +42,9 @@ def run_or_resume(case, variant):
 
 def describe(folder):
     e, s = analysis.platen_curve(folder)
-    g = analysis.load_gauss(folder)
-    bands = analysis.shear_bands(g["coordinates"], g["shear_strain"], 0.05 / 8)
-    r = report.run_record(folder, len(g["shear_strain"]))
+    coords, shear, element = _band_input(folder)
+    bands = analysis.shear_bands(coords, shear, element)
+    r = report.run_record(folder, len(shear))
     return (e, s), bands, r
 
 

@@ -155,10 +155,14 @@ def create_rectangle(width, height, nx, ny):
                                   [int(nx), int(ny)], cell_type=dmesh.CellType.quadrilateral)
 
 
+def _quadrature(msh):
+    """Gauss points and weights of the mesh's cells (QUADRATURE_DEGREE), on the reference cell."""
+    return basix.make_quadrature(getattr(basix.CellType, _cell_name(msh)), QUADRATURE_DEGREE)
+
+
 def cell_count(msh):
-    """(cells, Gauss points per cell) of a mesh (the elements of Model)."""
-    quad = msh.topology.cell_type == dmesh.CellType.quadrilateral
-    return msh.topology.index_map(msh.topology.dim).size_local, 4 if quad else 3
+    """(cells, Gauss points per cell) of a mesh, as Model will have them."""
+    return msh.topology.index_map(msh.topology.dim).size_local, _quadrature(msh)[0].shape[0]
 
 
 def tag_boundary(msh, markers, rest=None):
@@ -315,7 +319,7 @@ class Model:
         self.n_cells = msh.topology.index_map(tdim).size_local
         self.cells = np.arange(self.n_cells, dtype=np.int32)
         basix_cell = getattr(basix.CellType, cell)
-        self.qpoints, self.qweights = basix.make_quadrature(basix_cell, QUADRATURE_DEGREE)
+        self.qpoints, self.qweights = _quadrature(msh)
         self.n_qp = self.qpoints.shape[0]
         self.n_points = self.n_cells * self.n_qp
 

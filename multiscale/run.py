@@ -160,7 +160,7 @@ def _run_once(case, out_dir, resume, material, changed):
         if own_material:
             material = build_material(case, problem, model.n_points)
         checkpoint_dir = os.path.join(out_dir, "checkpoint")
-        state = None
+        state, lo = None, case.loading
         path = checkpoint.latest_checkpoint(checkpoint_dir) if resume else None
         if resume is True and path is None:
             raise CaseError(f"--resume: no checkpoint in {checkpoint_dir}")
@@ -170,12 +170,10 @@ def _run_once(case, out_dir, resume, material, changed):
             except checkpoint.CheckpointError as exc:
                 raise CaseError(f"--resume: {exc}") from None
             log.info("resuming from %s (step %d, %s %.5f)", path, state.step, problem.load_name, state.load)
-            lo = case.loading
             finished = lo.target - state.load <= 1e-9 * lo.increment or (lo.steps and state.step >= lo.steps)
             if resume is True and not finished:  # re-running a finished run (make paper again) is not a resume
                 _record_event(out_dir, "resumes", {"from_step": int(state.step), "changed": changed or {}})
         output = RunOutput(out_dir, case, cases.to_toml(case), problem, model, None if state is None else state.step)
-        lo = case.loading
         log.info("run %s: %s; %d Gauss points, increment %g, target %g of %s", out_dir, problem.describe(),
                  model.n_points, lo.increment, lo.target, problem.load_name)
         started, output_seconds, final, first = time.perf_counter(), [0.0], [state], [None]
