@@ -12,7 +12,8 @@ SEEDS ?= 1 2 3 4 5
 PARTICLES ?= 100
 
 .PHONY: setup test fuzz demo rve rve-seeds rve-biaxial bench-rve stability biaxial-smooth biaxial-rough paper figures \
-        speed-accuracy meshes footing footing-elastic footing-fidelity heterogeneous test-debian13 clean
+        speed-accuracy meshes footing footing-elastic footing-fidelity heterogeneous test-debian13 netns-up netns-down test-netns bench-scale \
+        slurm-up slurm-down test-slurm clean
 
 setup: .venv/.installed
 
@@ -105,6 +106,37 @@ bench-rve: rve/rve_400.yade.bin
 D13 ?= /var/tmp/multiscale-debian13
 test-debian13:
 	bash bench/debian13.sh $(D13)
+
+# scale figures (docs/scaling.md): transport per message, runs against the worker count, the model
+bench-scale: rve/rve_400.yade.bin
+	$(PY) -m bench.scale
+
+# Two "hosts" on this machine (network namespaces msA 10.77.0.1 / msB 10.77.0.2 on a veth
+# pair) for mpirun across a wire; bench/netns_rsh is the ssh stand-in (header of bench/netns_hosts.sh)
+netns-up:
+	$(SUDO) bash bench/netns_hosts.sh up
+
+netns-down:
+	$(SUDO) bash bench/netns_hosts.sh down
+
+# mpirun across the two hosts: bitwise the local run, traffic over the veth, a dead host
+test-netns: setup
+	$(SUDO) bash bench/netns_hosts.sh up
+	$(SUDO) env MULTISCALE_NETNS=1 $(PY) -m pytest -q tests/test_netns.py; s=$$?; $(SUDO) bash bench/netns_hosts.sh down; exit $$s
+
+# A one-node Slurm cluster on this machine (controller + node, as root) to sbatch the example job
+# scripts; installs slurm-wlm and munge the first time; config in /etc/slurm/slurm.conf
+slurm-up:
+	$(SUDO) bash bench/slurm_local.sh up
+
+slurm-down:
+	$(SUDO) bash bench/slurm_local.sh down
+
+# the example job script (examples/slurm) under that Slurm: a time-limit warning, a checkpoint,
+# the job resubmitting itself, the run finished
+test-slurm: setup
+	$(SUDO) bash bench/slurm_local.sh up
+	$(SUDO) env MULTISCALE_SLURM=1 $(PY) -m pytest -q tests/test_slurm.py; s=$$?; $(SUDO) bash bench/slurm_local.sh down; exit $$s
 
 clean:
 	rm -rf .venv *.egg-info runs

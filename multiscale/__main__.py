@@ -12,7 +12,7 @@ import signal
 import sys
 import time
 
-from multiscale import cases, solver
+from multiscale import cases, mpi, solver
 from multiscale.cases import CaseError
 from multiscale.checkpoint import DiskFull
 from multiscale.pool import WorkerError
@@ -107,6 +107,21 @@ def _terminate(signum, frame):
 
 
 def main(argv=None):
+    if mpi.launched():  # mpirun or srun: rank 0 goes on as the driver, the others serve workers
+        try:
+            code = mpi.start()
+        except mpi.MpiError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        if code is not None:
+            return code
+    try:
+        return _main(argv)
+    finally:
+        mpi.finish()
+
+
+def _main(argv):
     for sig in (signal.SIGTERM, signal.SIGUSR1):
         signal.signal(sig, _terminate)
     parser = argparse.ArgumentParser(prog="python -m multiscale", description="FEMxDEM multiscale simulator")

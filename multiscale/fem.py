@@ -24,21 +24,18 @@ import os
 
 import numpy as np
 
-# A run on one host listens on nothing but loopback. MPI_Init (petsc4py.init below) of an
-# OpenMPI singleton would start a daemon and open TCP listeners on every interface; isolated,
-# with only the in-process and shared-memory transports (excluding tcp alone leaves others that
-# listen) and its out-of-band channel on loopback, it opens none. Under mpirun or srun
-# (their variables are set) the launcher's settings stand; a user's own OMPI_MCA_* wins.
-if not any(v in os.environ for v in ("OMPI_COMM_WORLD_SIZE", "PMIX_RANK", "PMI_RANK")):
-    os.environ.setdefault("OMPI_MCA_ess_singleton_isolated", "1")
-    os.environ.setdefault("OMPI_MCA_btl", "self,vader")  # Open MPI 5 knows vader as sm's alias
-    os.environ.setdefault("OMPI_MCA_oob_tcp_if_include", "lo")
+from multiscale import mpi  # noqa: E402
+
+mpi.isolate_singleton()  # before MPI_Init (petsc4py.init below)
 
 import petsc4py  # noqa: E402
+from mpi4py import MPI  # noqa: E402
 
 # PETSc's own signal handlers would turn a SIGPIPE from a dead RVE worker's socket,
-# or a Ctrl-C, into an MPI_Abort: Python's handling (exceptions, clean shutdown) must win
-petsc4py.init(["multiscale", "-no_signal_handler"])
+# or a Ctrl-C, into an MPI_Abort: Python's handling (exceptions, clean shutdown) must win.
+# The FEM is rank 0's alone (multiscale.mpi): PETSc's world is this process, else its start-up
+# would wait in a collective call for ranks that serve RVE workers
+petsc4py.init(["multiscale", "-no_signal_handler"], comm=MPI.COMM_SELF)
 
 import basix  # noqa: E402
 import dolfinx  # noqa: E402
@@ -46,7 +43,6 @@ import dolfinx.fem.petsc  # noqa: E402
 import ufl  # noqa: E402
 from dolfinx import fem  # noqa: E402
 from dolfinx import mesh as dmesh  # noqa: E402
-from mpi4py import MPI  # noqa: E402
 from petsc4py import PETSc  # noqa: E402
 
 from multiscale.tensors import SQRT2  # noqa: E402
@@ -125,7 +121,7 @@ def _petsc_vec(f):
 def _gmsh_to_mesh(model):
     """dolfinx mesh and facet tags of the gmsh model in memory (gmshio's spelling varies)."""
     from dolfinx.io import gmshio
-    out = gmshio.model_to_mesh(model, MPI.COMM_WORLD, 0, gdim=2)
+    out = gmshio.model_to_mesh(model, MPI.COMM_SELF, 0, gdim=2)
     if isinstance(out, tuple):
         return out[0], out[2]
     return out.mesh, out.facet_tags
@@ -151,7 +147,7 @@ class Mesh:
 
 def create_rectangle(width, height, nx, ny):
     """width x height rectangle, nx x ny quadrilaterals, origin at the bottom-left corner."""
-    return dmesh.create_rectangle(MPI.COMM_WORLD, [np.array([0.0, 0.0]), np.array([float(width), float(height)])],
+    return dmesh.create_rectangle(MPI.COMM_SELF, [np.array([0.0, 0.0]), np.array([float(width), float(height)])],
                                   [int(nx), int(ny)], cell_type=dmesh.CellType.quadrilateral)
 
 
@@ -298,8 +294,6 @@ class Model:
 
     def __init__(self, mesh, dirichlet, tractions=(), free=()):
         msh = mesh.mesh
-        if msh.comm.size != 1:
-            raise RuntimeError("the FEM runs serially (parallelism is in the RVE pool); run without mpirun")
         used = {d.boundary for d in dirichlet if isinstance(d.boundary, str)} | {t.boundary for t in tractions}
         missing = sorted(used - set(mesh.names))
         if missing:

@@ -8,6 +8,7 @@ It implements the material interface of ``multiscale.material``.
 """
 import logging
 import os
+import selectors
 import signal
 import socket
 import subprocess
@@ -66,11 +67,44 @@ def _project_root():
     return os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
+def spawn_worker(python, address, worker, secret, preexec=None, drop_env=()):
+    """Start one worker process that connects to the driver at address. Its own session: a
+    Ctrl-C in the terminal reaches the driver only, which then stops the workers; the group id
+    outlives the pid, which changes at commits."""
+    env = {k: v for k, v in os.environ.items() if k not in drop_env}
+    env[protocol.SECRET_ENV] = secret
+    env["PYTHONPATH"] = os.pathsep.join([_project_root()] + [p for p in [env.get("PYTHONPATH")] if p])
+    for v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        env[v] = "1"
+    return subprocess.Popen([python, "-m", "yade_scripts.rve_worker", "--connect", address, "--worker", str(worker)],
+                            env=env, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, start_new_session=True,
+                            preexec_fn=preexec)
+
+
+def kill_groups(procs):
+    """Kill the process groups of these workers (None: not ours) and wait until they are empty:
+    a worker promoted at a commit is not our child, but keeps the group."""
+    procs = [p for p in procs if p is not None]
+    for p in procs:
+        try:
+            os.killpg(p.pid, signal.SIGKILL)
+        except (ProcessLookupError, PermissionError):
+            pass
+        try:
+            p.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            pass
+    deadline = time.monotonic() + 5.0
+    for p in procs:
+        while time.monotonic() < deadline and _group_alive(p.pid):
+            time.sleep(0.01)
+
+
 class RvePool(Material):
     def __init__(self, packing, n_points, workers=None, dem_steps_per_strain=1e5, min_dem_steps=2,
                  trial_mode="rollback", max_unbalanced=0.02, max_relax_steps=1000, tangent="kr", probe_strain=1e-4, skip_below=0.0,
                  surrogate_ratio=0.0, surrogate_refresh=1e-3, tangent_refresh="trial", reply_timeout=0.0,
-                 host="127.0.0.1",
+                 host="127.0.0.1", remote=None,
                  start_timeout=120.0, python=None):
         """trial_mode "rollback": every trial starts from the committed state (exact);
         "continue": a trial within a load step continues the previous one, applying only
@@ -123,6 +157,7 @@ class RvePool(Material):
         self.k, self.min_steps = float(dem_steps_per_strain), int(min_dem_steps)
         self.parts = deal(self.n_points, self.n_workers)
         self._order = np.concatenate(self.parts)  # Gauss point of each gathered row
+        self.remote = remote  # multiscale.mpi.Ranks: workers on other MPI ranks too
         self.secret = protocol.new_secret()
         self.procs, self.chans, self.pids = [], [], []
         self.diagnostics = {}
@@ -171,30 +206,26 @@ class RvePool(Material):
     def _start(self, host, timeout, python):
         lsock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
         try:
-            lsock.bind((host, 0))
+            lsock.bind((self.remote.listen if self.remote else host, 0))
             lsock.listen(self.n_workers)
             address = "%s:%d" % lsock.getsockname()
-            env = dict(os.environ)
-            env[protocol.SECRET_ENV] = self.secret
-            env["PYTHONPATH"] = os.pathsep.join([_project_root()] + [p for p in [env.get("PYTHONPATH")] if p])
-            for v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-                env[v] = "1"
-            for w in range(self.n_workers):
-                # own session: a Ctrl-C in the terminal reaches the driver only, which then
-                # stops the workers; the group id outlives the pid, which changes at commits
-                self.procs.append(subprocess.Popen(
-                    [python, "-m", "yade_scripts.rve_worker", "--connect", address, "--worker", str(w)],
-                    env=env, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, start_new_session=True))
+            local = [w for w in range(self.n_workers) if not self.remote or self.remote.rank_of(w) == 0]
+            self.procs = [spawn_worker(python, address, w, self.secret) if w in local else None
+                          for w in range(self.n_workers)]
+            if self.remote:
+                self.remote.start(address, self.secret, self.n_workers)
             self.chans = [None] * self.n_workers
-            self.pids = [p.pid for p in self.procs]
+            self.pids = [p.pid if p else None for p in self.procs]
             deadline = time.monotonic() + timeout
             while any(c is None for c in self.chans):
                 left = deadline - time.monotonic()
                 for w, p in enumerate(self.procs):
-                    if self.chans[w] is None and p.poll() is not None:
+                    if self.chans[w] is None and p is not None and p.poll() is not None:
                         raise WorkerError(f"RVE worker {w} exited with code {p.returncode} before connecting")
                 if left <= 0:
-                    raise WorkerError(f"RVE workers did not connect within {timeout:.0f} s")
+                    missing = [w for w, c in enumerate(self.chans) if c is None]
+                    raise WorkerError(f"RVE workers {', '.join(self._where(w) for w in missing[:3])}"
+                                      f"{' ...' if len(missing) > 3 else ''} did not connect within {timeout:.0f} s")
                 lsock.settimeout(min(left, 1.0))
                 try:
                     sock, _ = lsock.accept()
@@ -218,10 +249,14 @@ class RvePool(Material):
         finally:
             lsock.close()
 
+    def _where(self, w):
+        return f"{w} ({self.remote.where(w)})" if self.remote else str(w)
+
     def _describe(self, w):
         p = self.parts[w].tolist()
         rves = ", ".join(map(str, p)) if len(p) <= 4 else f"{p[0]}, {p[1]}, ..., {p[-1]}"
-        return f"RVE worker {w} (pid {self.pids[w]}, RVEs {rves})"
+        where = f"{self.remote.where(w)}, " if self.remote else ""
+        return f"RVE worker {w} ({where}pid {self.pids[w]}, RVEs {rves})"
 
     def _gather(self, reply):
         """Every array of the workers' replies, in Gauss-point order."""
@@ -243,31 +278,43 @@ class RvePool(Material):
                 self.chans[w].send(h, arrays)
             except OSError as exc:
                 raise WorkerError(f"{self._describe(w)} is gone ({exc}) during '{op}'") from None
-        replies, errors, reports = [None] * len(requests), [], []
+        replies, errors = [None] * len(requests), {}
         limit = self.reply_timeout or max(TIMEOUT_FLOOR, TIMEOUT_FACTOR * self._slowest,
                                           len(self.parts[0]) if op == "load" else 0.0)  # ~1 s per packing
         t0 = time.monotonic()
-        for w in range(len(requests)):
-            sock = self.chans[w].sock
-            try:
-                sock.settimeout(max(limit - (time.monotonic() - t0), 1e-3))
-                h, arrays = self.chans[w].recv()
-            except socket.timeout:
-                raise WorkerError(f"{self._describe(w)} did not answer '{op}' within {limit:.0f} s (hung or "
-                                  f"stopped; material.reply_timeout)") from None
-            except (protocol.ProtocolError, OSError) as exc:
-                raise WorkerError(f"{self._describe(w)} died during '{op}': {exc}") from None
-            finally:
-                sock.settimeout(None)
-            self.pids[w] = h.get("pid", self.pids[w])
-            if h.get("op") == "error":
-                errors.append(f"{self._describe(w)}: {h.get('error')}")
-                reports.append(str(h.get("error")))
-            elif h.get("id") != self._rid:
-                raise WorkerError(f"{self._describe(w)} answered request {h.get('id')} instead of {self._rid}")
-            replies[w] = (h, arrays)
+        # replies are read as they come, so that reading one overlaps the others' computing
+        # (with many workers the driver's time per message adds up)
+        with selectors.DefaultSelector() as sel:
+            for w in range(len(requests)):
+                sel.register(self.chans[w].sock, selectors.EVENT_READ, w)
+            while sel.get_map():
+                left = limit - (time.monotonic() - t0)
+                ready = sel.select(timeout=left) if left > 0 else []
+                if not ready:
+                    w = min(k.data for k in sel.get_map().values())
+                    raise WorkerError(f"{self._describe(w)} did not answer '{op}' within {limit:.0f} s (hung or "
+                                      f"stopped; material.reply_timeout)")
+                for key, _ in ready:
+                    w, sock = key.data, key.fileobj
+                    sel.unregister(sock)
+                    try:  # a frame has begun: the rest follows at once, unless the worker died mid-frame
+                        sock.settimeout(max(left, 1.0))
+                        h, arrays = self.chans[w].recv()
+                    except socket.timeout:
+                        raise WorkerError(f"{self._describe(w)} stopped in the middle of its answer to '{op}'") from None
+                    except (protocol.ProtocolError, OSError) as exc:
+                        raise WorkerError(f"{self._describe(w)} died during '{op}': {exc}") from None
+                    finally:
+                        sock.settimeout(None)
+                    self.pids[w] = h.get("pid", self.pids[w])
+                    if h.get("op") == "error":
+                        errors[w] = str(h.get("error"))
+                    elif h.get("id") != self._rid:
+                        raise WorkerError(f"{self._describe(w)} answered request {h.get('id')} instead of {self._rid}")
+                    replies[w] = (h, arrays)
         if errors:
-            raise WorkerError(f"'{op}' failed: " + "; ".join(errors), reports)
+            raise WorkerError(f"'{op}' failed: " + "; ".join(f"{self._describe(w)}: {e}" for w, e in sorted(errors.items())),
+                              [e for _, e in sorted(errors.items())])
         self._slowest = max(self._slowest, time.monotonic() - t0)
         return replies
 
@@ -356,7 +403,8 @@ class RvePool(Material):
         self._scatter("commit", [({}, None)] * self.n_workers)
         self.timing["commit_seconds"] += time.perf_counter() - t0
         for p in self.procs:  # the first generation exits at its first commit: reap it
-            p.poll()
+            if p is not None:
+                p.poll()
         self.timing["commits"] += 1
         self.stress, self.tangent = self._trial
         self.step_dem_steps, self._acc_steps = self._acc_steps, np.zeros(self.n_points, dtype=np.int64)
@@ -443,20 +491,9 @@ class RvePool(Material):
             except (OSError, protocol.ProtocolError):
                 pass
             chan.close()
-        for p in self.procs:
-            try:
-                os.killpg(p.pid, signal.SIGKILL)
-            except (ProcessLookupError, PermissionError):
-                pass
-            try:
-                p.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                pass
-        # promoted workers are not our children: wait until their groups are empty
-        deadline = time.monotonic() + 5.0
-        for p in self.procs:
-            while time.monotonic() < deadline and _group_alive(p.pid):
-                time.sleep(0.01)
+        kill_groups(self.procs)
+        if self.remote:
+            self.remote.stop()
 
     def __enter__(self):
         return self

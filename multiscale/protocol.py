@@ -16,6 +16,7 @@ with "driver"; session key = HMAC(secret, "session" | nonce_d | nonce_w).
 import hashlib
 import hmac
 import json
+import math
 import os
 import secrets
 import socket
@@ -30,7 +31,7 @@ MAC_LEN = 32
 MAX_JSON = 1 << 20
 MAX_BLOB = 1 << 30
 # only plain numeric arrays travel: no object dtypes, hence nothing to unpickle
-DTYPES = {"<f8", "<i8", "|u1"}  # bool arrays travel as uint8 (numpy spells its byte order "|")
+DTYPES = {"<f8": 8, "<i8": 8, "|u1": 1}  # and their item sizes; bool arrays travel as uint8 ("|": no byte order)
 SECRET_ENV = "MULTISCALE_SECRET"
 
 
@@ -97,10 +98,10 @@ def decode(jbytes, blob):
             raise ProtocolError(f"bad array descriptor {m!r}") from None
         if dt not in DTYPES or any(s < 0 for s in shape) or off < 0:
             raise ProtocolError(f"bad array descriptor {m!r}")
-        nbytes = int(np.prod(shape, dtype=np.int64)) * np.dtype(dt).itemsize
-        if off + nbytes > len(blob):
+        count = math.prod(shape)
+        if off + count * DTYPES[dt] > len(blob):
             raise ProtocolError(f"array {name!r} runs past the end of the message")
-        arrays[name] = np.frombuffer(blob, dtype=dt, count=nbytes // np.dtype(dt).itemsize, offset=off).reshape(shape)
+        arrays[name] = np.frombuffer(blob, dtype=dt, count=count, offset=off).reshape(shape)
     return h, arrays
 
 
@@ -145,9 +146,10 @@ class Channel:
         if jlen > MAX_JSON or blen > self.max_blob:
             raise ProtocolError(f"oversized message rejected: header {jlen} bytes (max {MAX_JSON}), "
                                 f"body {blen} bytes (max {self.max_blob})")
-        mac = _recv_exact(self.sock, MAC_LEN)
-        jb = _recv_exact(self.sock, jlen)
-        blob = _recv_exact(self.sock, blen)
+        # the rest of the frame in one read: the driver's time per message bounds how many
+        # workers it can keep busy
+        rest = memoryview(_recv_exact(self.sock, MAC_LEN + jlen + blen))
+        mac, jb, blob = bytes(rest[:MAC_LEN]), bytes(rest[MAC_LEN:MAC_LEN + jlen]), rest[MAC_LEN + jlen:]
         if self.key is not None and not hmac.compare_digest(mac, self._mac(head, jb, blob)):
             raise ProtocolError("message authentication failed (wrong secret or tampered frame)")
         h, arrays = decode(jb, blob)

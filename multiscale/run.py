@@ -78,9 +78,11 @@ def build_material(case, problem, n_points):
         from multiscale.material import LinearElastic
         return LinearElastic(n_points, m.young, m.poisson, initial_stress=problem.initial_stress())
     paths = packing_paths(m, n_points)
+    from multiscale import mpi
     from multiscale.pool import RvePool
+    ranks = mpi.ranks()  # under mpirun or srun: workers on every rank, one each by default
     try:
-        pool = RvePool(paths, n_points, workers=m.workers or None, dem_steps_per_strain=m.dem_steps_per_strain,
+        pool = RvePool(paths, n_points, workers=m.workers or (ranks.size if ranks else None), remote=ranks, dem_steps_per_strain=m.dem_steps_per_strain,
                        min_dem_steps=m.min_dem_steps, trial_mode=m.trial_mode, max_unbalanced=m.max_unbalanced,
                        max_relax_steps=m.max_relax_steps, tangent=m.tangent, probe_strain=m.probe_strain,
                        skip_below=m.skip_strain_change, surrogate_ratio=m.surrogate_ratio,
@@ -88,8 +90,11 @@ def build_material(case, problem, n_points):
                        reply_timeout=m.reply_timeout)
     except ValueError as exc:  # e.g. a packing whose time step is unstable
         raise CaseError(f"material.packing: {exc}") from exc
-    log.info("RVE pool: %d RVEs on %d workers (process groups %s)", n_points, pool.n_workers,
-             " ".join(str(p.pid) for p in pool.procs))
+    where = (f" over {ranks.size} MPI ranks (" + ", ".join(f"rank {r} pid {i['pid']} on {i['host']}" for r, i in
+                                                         enumerate(ranks.info)) + f"), listening on {ranks.listen}"
+             if ranks else "")
+    log.info("RVE pool: %d RVEs on %d workers%s (local process groups %s)", n_points, pool.n_workers, where,
+             " ".join(str(p.pid) for p in pool.procs if p is not None))
     return pool
 
 
@@ -259,9 +264,9 @@ def _proc_stat(pid):
 
 
 def resources(material):
-    """Open files and resident memory of the driver, memory of the RVE workers' process groups,
-    and the driver's defunct children: what a long run must not accumulate."""
-    groups = {p.pid for p in getattr(material, "procs", [])}
+    """Open files and resident memory of the driver, memory of the RVE workers' process groups
+    on this host, and the driver's defunct children: what a long run must not accumulate."""
+    groups = {p.pid for p in getattr(material, "procs", []) if p is not None}
     me, workers, defunct = os.getpid(), 0, 0
     for d in os.listdir("/proc"):
         if d.isdigit():

@@ -414,7 +414,10 @@ def main(argv=None):
     ap.add_argument("--worker", default=str(os.getpid()), help="worker id announced to the driver")
     ap.add_argument("--max-message", type=int, default=protocol.MAX_BLOB, help="largest accepted message body (bytes)")
     a = ap.parse_args(argv)
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the driver decides when workers stop
+    # the driver decides when workers stop: a Ctrl-C, or a batch scheduler's warning signal
+    # (Slurm's --signal may reach every process of a job step), is for the driver
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGUSR1, signal.SIG_IGN)
     try:
         secret = protocol.secret_from_env()
         chan = protocol.Channel(protocol.connect(a.connect), max_blob=a.max_message)

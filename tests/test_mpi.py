@@ -1,0 +1,95 @@
+"""Runs launched by mpirun: the FEM on rank 0, RVE workers on every rank, the same numbers as
+a single-process run; a killed rank leaves no process behind and the run resumes."""
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from conftest import ROOT
+from test_multiscale_yade import TINY, _wait_for_step, run_cli, same_history
+
+pytestmark = pytest.mark.skipif(subprocess.run(["which", "mpirun"], capture_output=True).returncode != 0,
+                                reason="mpirun is not installed")
+
+
+def mpi_env():
+    # a test process that imported the FEM has set the singleton's loopback-only settings in
+    # its environment; mpirun brings its own
+    env = {k: v for k, v in os.environ.items() if not k.startswith("OMPI_MCA_")}
+    env.update(OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1")
+    return env
+
+
+def mpirun(n, *args, wait=True):
+    cmd = ["mpirun", "-n", str(n), "--oversubscribe", sys.executable, "-m", "multiscale", "run", *args]
+    if not wait:
+        return subprocess.Popen(cmd, cwd=ROOT, env=mpi_env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                text=True, start_new_session=True)
+    return subprocess.run(cmd, cwd=ROOT, env=mpi_env(), capture_output=True, text=True, timeout=600)
+
+
+def test_linear_elastic_under_mpirun_1_2_3_is_the_serial_solution(tmp_path):
+    case = os.path.join(ROOT, "cases", "tiny_elastic.toml")
+    assert run_cli(case, "--out", str(tmp_path / "serial")).returncode == 0
+    for n in (1, 2, 3):
+        r = mpirun(n, case, "--out", str(tmp_path / f"n{n}"))
+        assert r.returncode == 0, r.stdout + r.stderr
+        same_history(tmp_path / "serial", tmp_path / f"n{n}")  # bitwise, so within 1e-10 too
+
+
+@pytest.fixture
+def tiny(tmp_path, rve60):
+    case = tmp_path / "tiny.toml"
+    case.write_text(TINY.format(target=0.004, packing=rve60))  # 2 workers, a checkpoint every 2 steps
+    return case
+
+
+def test_rves_under_mpirun_are_bitwise_the_local_run_with_as_many_workers(tmp_path, tiny):
+    assert run_cli(str(tiny), "--out", str(tmp_path / "local")).returncode == 0
+    r = mpirun(2, str(tiny), "--out", str(tmp_path / "mpi"), "--set", "material.workers=0")  # one per rank
+    assert r.returncode == 0, r.stdout + r.stderr
+    log = (tmp_path / "mpi" / "run.log").read_text()
+    assert re.search(r"on 2 workers over 2 MPI ranks \(rank 0 pid \d+ on .*, rank 1 pid \d+ on .*\), listening on "
+                     r"127\.0\.0\.1", log), log[:2000]
+    same_history(tmp_path / "local", tmp_path / "mpi")
+
+
+def run_processes(marker):
+    """(pid, command line) of the processes whose command line holds marker (a run folder), and
+    of every RVE worker (their command lines name only the driver's address)."""
+    out = []
+    for d in os.listdir("/proc"):
+        if d.isdigit() and int(d) != os.getpid():
+            try:
+                with open(f"/proc/{d}/cmdline", "rb") as f:
+                    cmd = f.read().replace(b"\0", b" ").decode(errors="replace")
+            except OSError:
+                continue
+            if marker in cmd or "yade_scripts.rve_worker" in cmd:
+                out.append((int(d), cmd))
+    return out
+
+
+def test_a_killed_rank_ends_the_job_without_orphans_and_the_run_resumes(tmp_path, tiny):
+    before = {p for p, _ in run_processes(str(tmp_path))}  # workers of other runs are not ours
+    full, part = tmp_path / "full", tmp_path / "part"
+    assert mpirun(2, str(tiny), "--out", str(full)).returncode == 0
+    proc = mpirun(2, str(tiny), "--out", str(part), wait=False)
+    _wait_for_step(proc, part, 3)
+    log = (part / "run.log").read_text()
+    rank1 = int(re.search(r"rank 1 pid (\d+)", log).group(1))
+    os.kill(rank1, signal.SIGKILL)
+    out, _ = proc.communicate(timeout=120)
+    assert proc.returncode != 0
+    assert re.search(r"rank 1 .*(exited on signal 9|killed)", out, re.I | re.S), out
+    deadline = time.time() + 10
+    while time.time() < deadline and [p for p, _ in run_processes(str(part)) if p not in before]:
+        time.sleep(0.1)
+    assert not [c for p, c in run_processes(str(part)) if p not in before]
+    r = mpirun(2, str(tiny), "--resume", str(part))
+    assert r.returncode == 0, r.stdout + r.stderr
+    same_history(full, part)

@@ -1,0 +1,85 @@
+"""mpirun across two hosts: network namespaces msA (10.77.0.1, hostA) and msB (10.77.0.2, hostB)
+joined by a veth pair (bench/netns_hosts.sh), so that the driver-worker traffic crosses a real
+interface. Needs root: `make test-netns` sets the namespaces up, runs this file and takes them
+down; elsewhere it is skipped."""
+import os
+import re
+import shlex
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from conftest import ROOT
+from test_mpi import mpi_env
+from test_multiscale_yade import TINY, _wait_for_step, run_cli, same_history
+
+pytestmark = pytest.mark.skipif(os.environ.get("MULTISCALE_NETNS") != "1",
+                                reason="make test-netns runs it (network namespaces need root)")
+NET = "10.77.0.0/24"
+
+
+def across(*args, hosts="10.77.0.1,10.77.0.2"):
+    """mpirun started on hostA, one rank on each host, MPI's own TCP on the veth's subnet."""
+    mpirun = ["mpirun", "-n", "2", "--host", hosts, "--mca", "plm_rsh_agent", os.path.join(ROOT, "bench", "netns_rsh"),
+              "--mca", "oob_tcp_if_include", NET, "--mca", "btl", "tcp,self", "--mca", "btl_tcp_if_include", NET,
+              sys.executable, "-m", "multiscale", "run", *map(str, args)]
+    cmd = ["ip", "netns", "exec", "msA", "unshare", "--uts", "sh", "-c", "hostname hostA && exec " + shlex.join(mpirun)]
+    return subprocess.Popen(cmd, cwd=ROOT, env=mpi_env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+def veth_bytes():
+    """Bytes received and sent on hostA's end of the wire."""
+    base = "/sys/class/net/msa0/statistics/"
+    out = subprocess.run(["ip", "netns", "exec", "msA", "cat", base + "rx_bytes", base + "tx_bytes"],
+                         capture_output=True, text=True, check=True).stdout.split()
+    return int(out[0]), int(out[1])
+
+
+def on_hosts():
+    return {ns: subprocess.run(["ip", "netns", "pids", ns], capture_output=True, text=True).stdout.split()
+            for ns in ("msA", "msB")}
+
+
+@pytest.fixture
+def tiny(tmp_path, rve60):
+    case = tmp_path / "tiny.toml"
+    case.write_text(TINY.format(target=0.004, packing=rve60))  # 2 workers: one on each host
+    return case
+
+
+def test_two_hosts_give_bitwise_the_local_run_over_the_wire(tmp_path, tiny):
+    assert run_cli(str(tiny), "--out", str(tmp_path / "local")).returncode == 0
+    rx0, tx0 = veth_bytes()
+    p = across(tiny, "--out", tmp_path / "two")
+    out, _ = p.communicate(timeout=300)
+    assert p.returncode == 0, out
+    rx1, tx1 = veth_bytes()
+    log = (tmp_path / "two" / "run.log").read_text()
+    assert re.search(r"rank 0 pid \d+ on hostA, rank 1 pid \d+ on hostB\), listening on 10\.77\.0\.1\b", log), log[:3000]
+    # worker 1's 4 RVEs went to hostB: requests out, replies (stress, tangent, diagnostics) in
+    assert rx1 - rx0 > 20_000 and tx1 - tx0 > 5_000, (rx1 - rx0, tx1 - tx0)
+    same_history(tmp_path / "local", tmp_path / "two")
+    assert on_hosts() == {"msA": [], "msB": []}
+
+
+def test_a_dead_host_ends_the_job_without_orphans_and_the_run_resumes(tmp_path, tiny):
+    full, part = tmp_path / "full", tmp_path / "part"
+    assert run_cli(str(tiny), "--out", str(full)).returncode == 0
+    p = across(tiny, "--out", part)
+    _wait_for_step(p, part, 3)
+    for pid in on_hosts()["msB"]:  # hostB goes down: every process on it is killed
+        os.kill(int(pid), signal.SIGKILL)
+    out, _ = p.communicate(timeout=120)
+    assert p.returncode != 0
+    assert re.search(r"hostB|10\.77\.0\.2", out), out  # the launcher names the host that died
+    deadline = time.time() + 10
+    while time.time() < deadline and on_hosts() != {"msA": [], "msB": []}:
+        time.sleep(0.1)
+    assert on_hosts() == {"msA": [], "msB": []}
+    p = across(tiny, "--resume", part)
+    out, _ = p.communicate(timeout=300)
+    assert p.returncode == 0, out
+    same_history(full, part)
