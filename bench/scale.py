@@ -212,48 +212,69 @@ def measured_costs(run="runs/biaxial-smooth"):
             seg["trial_seconds"] / seg["dem_seconds"])
 
 
-def deal_times(cost, n_workers, order):
-    """Each worker's summed cost, the RVEs dealt round-robin in the given order."""
-    out = np.zeros(n_workers)
-    np.add.at(out, np.arange(cost.size) % n_workers, cost[order])
-    return out
+def dealt_over_run(cost, n_workers, every=10):
+    """Each step's worker shares of the cost (steps x workers) under the round-robin deal and
+    under the pool's rebalancing (multiscale.pool: at every checkpoint, by that step's cost)."""
+    from multiscale.pool import REBALANCE_GAIN, deal, deal_by_cost
+    static = deal(cost.shape[1], n_workers)
+    parts, out = static, {"static": [], "balanced": []}
+    for s, c in enumerate(cost):
+        out["static"].append([c[p].sum() for p in static])
+        out["balanced"].append([c[p].sum() for p in parts])
+        if (s + 1) % every == 0:  # a checkpoint after step s + 1: the pool's rule
+            new = deal_by_cost(c, n_workers)
+            if max(c[p].sum() for p in new) < (1 - REBALANCE_GAIN) * max(out["balanced"][-1]):
+                parts = new
+    return {k: np.array(v) for k, v in out.items()}
 
 
-def lpt_times(cost, n_workers, guess):
-    """Each worker's summed cost when RVEs are dealt by a guess of their cost (the previous
-    step's): the largest first, each to the least loaded worker so far."""
-    import heapq
-    heap = [(0.0, w) for w in range(n_workers)]
-    out = np.zeros(n_workers)
-    for i in np.argsort(-guess, kind="stable"):
-        g, w = heapq.heappop(heap)
-        out[w] += cost[i]
-        heapq.heappush(heap, (g + guess[i], w))
-    return out
-
-
-def efficiency(costs, rves, workers, fit, fem, per_message=1, seed=1):
+def efficiency(costs, rves, workers, fit, fem, per_message=1, dearer=1.0, seed=1):
     """Modelled step time and efficiency (DEM time / (workers x wall), as measured in runs.csv)
-    of a load step, averaged over the paper run's steps: {"static": round-robin deal,
-    "balanced": dealt by the last step's cost}. per_message: workers behind one driver message."""
+    of a load step, averaged over the paper run's steps, for the round-robin deal ("static") and
+    the pool's rebalancing at checkpoints ("balanced"). per_message: workers behind one driver
+    message (a host relay: not built); dearer: every RVE's DEM time times this."""
     per_trial, iters, t_dem, busy = costs
     rng = np.random.default_rng(seed)
-    pick = rng.integers(per_trial.shape[1], size=rves)  # each model RVE follows one measured RVE
-    order = rng.permutation(rves)  # the band's RVEs are not where the deal puts them
+    # each model RVE follows one measured RVE; a random order: where the deal puts the band's
+    c = per_trial[:, rng.integers(per_trial.shape[1], size=rves)] * t_dem * dearer
     o = fit[0] + fit[1] * math.ceil(workers / per_message)
-    dem, wall = 0.0, {"static": 0.0, "balanced": 0.0}
-    for s in range(len(iters)):
-        c = per_trial[s, pick] * t_dem
-        dem += iters[s] * c.sum()
-        wall["static"] += iters[s] * (busy * deal_times(c, workers, order).max() + o + fem(rves))
-        wall["balanced"] += iters[s] * (busy * lpt_times(c, workers, per_trial[max(s - 1, 0), pick]).max()
-                                        + o + fem(rves))
-    n = len(iters)
-    return {k: (v / n, dem / (workers * v)) for k, v in wall.items()}, iters.sum() * o / wall["balanced"]
+    dem = (iters * c.sum(axis=1)).sum()
+    out = {}
+    for kind, shares in dealt_over_run(c, workers).items():
+        wall = (iters * (busy * shares.max(axis=1) + o + fem(rves))).sum()
+        out[kind] = (wall / len(iters), dem / (workers * wall))
+    # the bound: each step dealt by its own cost (known beforehand), no driver, no FEM
+    from multiscale.pool import deal_by_cost
+    wall = sum(i * max(x[p].sum() for p in deal_by_cost(x, workers)) for i, x in zip(iters, c))
+    out["bound"] = (wall / len(iters), dem / (workers * wall))
+    return out, iters.sum() * o / (out["balanced"][0] * len(iters))
+
+
+def idle(workers=(2, 8, 16, 64, 128)):
+    """The idle fraction of the workers over the paper run (1 - mean share / largest share of each
+    step's DEM steps, weighted by the step's DEM steps), before and after rebalancing: the DEM
+    steps are the run's own, and a deal does not change them."""
+    import h5py
+    run = os.path.join(ROOT, "runs", "biaxial-smooth")
+    with h5py.File(os.path.join(run, "gauss.h5")) as g:
+        cost = np.array([g[k]["dem_steps"][()] for k in sorted(g)], dtype=float)
+    peak = int(np.argmax([-float(r["platen_stress"]) for r in csv.DictReader(open(os.path.join(run, "platen.csv")))]))
+    rows = []
+    for w in workers:
+        d = dealt_over_run(cost, w)
+        row = {"workers": w}
+        for kind, shares in d.items():
+            for part, sl in (("", slice(None)), ("_pre_peak", slice(0, peak + 1)), ("_post_peak", slice(peak + 1, None))):
+                x = shares[sl]
+                row[f"idle_{kind}{part}"] = round(1 - x.sum() / (w * x.max(axis=1).sum()), 3)
+        rows.append(row)
+        print("idle", row, flush=True)
+    return rows
 
 
 PAIRS = ((64, 16), (512, 2), (512, 16), (512, 80), (8192, 16), (8192, 80), (8192, 1000))
 PER_HOST = 16  # workers a host relay would stand for (a design: docs/scaling.md)
+DEARER = 10.0  # an RVE this many times dearer than the 400-disk one (a 3D packing: not measured)
 
 
 def model(fit, fem):
@@ -262,11 +283,14 @@ def model(fit, fem):
     for rves, workers in PAIRS:
         e, share = efficiency(costs, rves, workers, fit, fem)
         relay, _ = efficiency(costs, rves, workers, fit, fem, per_message=PER_HOST)
+        dear, _ = efficiency(costs, rves, workers, fit, fem, dearer=DEARER)
         rows.append({"rves": rves, "workers": workers, "rves_per_worker": round(rves / workers, 2),
                      "step_s_static": round(e["static"][0], 3), "step_s_balanced": round(e["balanced"][0], 3),
                      "efficiency_static": round(e["static"][1], 3), "efficiency_balanced": round(e["balanced"][1], 3),
+                     "efficiency_bound": round(e["bound"][1], 3),
                      "orchestration_share_balanced": round(share, 3),
-                     "efficiency_balanced_host_relay": round(relay["balanced"][1], 3)})
+                     "efficiency_balanced_host_relay": round(relay["balanced"][1], 3),
+                     f"efficiency_balanced_rve_x{DEARER:g}": round(dear["balanced"][1], 3)})
         print("model", rows[-1], flush=True)
     return rows
 
@@ -279,10 +303,12 @@ def plot(fit, fem):
     ws = np.unique(np.geomspace(2, 2048, 20).astype(int))
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
     for rves, style in ((512, ":"), (8192, "-")):
-        for kind, per, colour, label in (("static", 1, "C0", "round-robin"), ("balanced", 1, "C1", "by last step's cost"),
-                                         ("balanced", PER_HOST, "C2", f"by cost, a relay per {PER_HOST} workers")):
+        for kind, per, colour, label in (("static", 1, "C0", "round-robin"), ("balanced", 1, "C1", "rebalanced"),
+                                         ("balanced", PER_HOST, "C2", f"rebalanced, a relay per {PER_HOST} workers")):
             eff = [efficiency(costs, rves, w, fit, fem, per_message=per)[0][kind][1] for w in ws if w <= rves]
             ax.semilogx(ws[:len(eff)], eff, style, color=colour, label=f"{rves} RVEs, {label}")
+    bound = [efficiency(costs, 8192, w, fit, fem)[0]["bound"][1] for w in ws]
+    ax.semilogx(ws, bound, "--", color="grey", label="8192 RVEs, bound: each step dealt by its own cost, no driver, no FEM")
     ax.axhline(0.8, color="grey", lw=0.5)
     ax.set_xlabel("RVE workers")
     ax.set_ylabel("efficiency of a load step (model)")
@@ -333,6 +359,7 @@ def main(argv=None):
     fem = lambda points: math.exp(icpt) * points ** slope  # noqa: E731
     print(f"orchestration per batch = {fit[0] * 1e3:.2f} ms + {fit[1] * 1e6:.1f} us x workers; FEM per iteration "
           f"{fem(512) * 1e3:.1f} ms at 512 Gauss points, {fem(8192) * 1e3:.1f} ms at 8192 (exponent {slope:.2f})")
+    write("balance.csv", idle())
     write("model.csv", model(fit, fem))
     plot(fit, fem)
     return 0

@@ -107,6 +107,12 @@ def _terminate(signum, frame):
 
 
 def main(argv=None):
+    # at once: a batch scheduler may warn a job while it is still starting
+    if mpi.launch_rank():
+        mpi.ignore_warnings()
+    else:
+        for sig in (signal.SIGTERM, signal.SIGUSR1):
+            signal.signal(sig, _terminate)
     if mpi.launched():  # mpirun or srun: rank 0 goes on as the driver, the others serve workers
         try:
             code = mpi.start()
@@ -122,8 +128,6 @@ def main(argv=None):
 
 
 def _main(argv):
-    for sig in (signal.SIGTERM, signal.SIGUSR1):
-        signal.signal(sig, _terminate)
     parser = argparse.ArgumentParser(prog="python -m multiscale", description="FEMxDEM multiscale simulator")
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("run", help="run a case file")

@@ -153,6 +153,10 @@ class Material:
     # seconds a worker may take to answer before it counts as hung (its RVEs are then restarted
     # from the last checkpoint); 0: automatic, 20 x the slowest answer so far and at least 120 s
     reply_timeout: float = field(_f(0.0, lo=0))
+    # at each checkpoint (where every packing is written and read back anyway), deal the RVEs to
+    # the workers anew by their DEM steps in the last step, when that makes the slowest worker's
+    # share 5 % smaller: band RVEs cost many times the others. The numbers do not change
+    rebalance: bool = field(_b(True))
     # heterogeneous RVE fields: packing holds "{seed}" and every Gauss point gets one of packing_seeds,
     # drawn by a generator seeded with assignment_seed; () = the one packing file everywhere
     packing_seeds: tuple = field(_list(int))

@@ -41,6 +41,21 @@ def launched():
     return any(v in os.environ for v in LAUNCH_VARS)
 
 
+def launch_rank():
+    """This process's rank as the launcher set it (known before MPI starts), or None."""
+    for v in ("OMPI_COMM_WORLD_RANK", "PMIX_RANK", "PMI_RANK"):
+        if os.environ.get(v, "").isdigit():
+            return int(os.environ[v])
+    return None
+
+
+def ignore_warnings():
+    """A rank other than 0: a batch scheduler's warning signal (Slurm's --signal reaches every
+    task) and a Ctrl-C are the driver's business; it checkpoints and ends the run."""
+    signal.signal(signal.SIGUSR1, signal.SIG_IGN)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def isolate_singleton():
     """A run on one host listens on nothing but loopback. MPI_Init of an Open MPI singleton
     would start a daemon and open TCP listeners on every interface; isolated, with only the
@@ -181,9 +196,7 @@ def serve(comm):
     """A rank other than 0: start the workers rank 0 asks for, kill what is left of them when
     it is done with them, until it says the run is over."""
     from multiscale.pool import kill_groups, spawn_worker
-    # a batch scheduler's warning signal is the driver's business (it checkpoints and stops)
-    signal.signal(signal.SIGUSR1, signal.SIG_IGN)
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    ignore_warnings()
     comm.send(host_info(), dest=0, tag=TAG_INFO)
     while True:
         plan = _wait(comm, TAG_PLAN)

@@ -6,6 +6,7 @@ the run's secret, deals the RVEs out among them round-robin, and then scatters o
 batched request per worker and gathers the replies in Gauss-point order.
 It implements the material interface of ``multiscale.material``.
 """
+import heapq
 import logging
 import os
 import selectors
@@ -47,6 +48,21 @@ def deal(n_items, n_parts):
     that work hardest (in a shear band, under a footing) lie together in Gauss-point order,
     and contiguous blocks gave one worker most of them."""
     return [np.arange(w, n_items, n_parts) for w in range(n_parts)]
+
+
+def deal_by_cost(cost, n_parts):
+    """The items of each part, dealt by cost: the dearest first, each to the part with the least
+    cost so far (ties to the lower index: the same costs give the same deal)."""
+    heap = [(0.0, w) for w in range(n_parts)]
+    parts = [[] for _ in range(n_parts)]
+    for i in np.argsort(-np.asarray(cost, dtype=float), kind="stable"):
+        load, w = heapq.heappop(heap)
+        parts[w].append(int(i))
+        heapq.heappush(heap, (load + float(cost[i]), w))
+    return [np.array(sorted(p), dtype=np.int64) for p in parts]
+
+
+REBALANCE_GAIN = 0.05  # re-deal when the slowest worker's share of the last step drops this much
 
 
 def _group_alive(pgid):
@@ -104,7 +120,7 @@ class RvePool(Material):
     def __init__(self, packing, n_points, workers=None, dem_steps_per_strain=1e5, min_dem_steps=2,
                  trial_mode="rollback", max_unbalanced=0.02, max_relax_steps=1000, tangent="kr", probe_strain=1e-4, skip_below=0.0,
                  surrogate_ratio=0.0, surrogate_refresh=1e-3, tangent_refresh="trial", reply_timeout=0.0,
-                 host="127.0.0.1", remote=None,
+                 rebalance=True, host="127.0.0.1", remote=None,
                  start_timeout=120.0, python=None):
         """trial_mode "rollback": every trial starts from the committed state (exact);
         "continue": a trial within a load step continues the previous one, applying only
@@ -155,8 +171,8 @@ class RvePool(Material):
             raise ValueError(f"workers must be >= 1, got {workers}")
         self.n_workers = min(int(workers), self.n_points)
         self.k, self.min_steps = float(dem_steps_per_strain), int(min_dem_steps)
-        self.parts = deal(self.n_points, self.n_workers)
-        self._order = np.concatenate(self.parts)  # Gauss point of each gathered row
+        self.rebalance = bool(rebalance)
+        self._set_parts(deal(self.n_points, self.n_workers))
         self.remote = remote  # multiscale.mpi.Ranks: workers on other MPI ranks too
         self.secret = protocol.new_secret()
         self.procs, self.chans, self.pids = [], [], []
@@ -165,7 +181,7 @@ class RvePool(Material):
                                      "wall_seconds", "commit_seconds"), 0.0)
         # trial_seconds_max: the slowest worker's time summed over trials (the wait), beside
         # trial_seconds summed over workers: their ratio over n_workers is the load balance
-        self.timing.update(trials=0, commits=0, skipped=0, trial_seconds_max=0.0)
+        self.timing.update(trials=0, commits=0, skipped=0, trial_seconds_max=0.0, rebalances=0)
         self._rid = 0
         self._closed = False
         self._trial = None
@@ -202,6 +218,11 @@ class RvePool(Material):
             self.close()
             raise
 
+    def _set_parts(self, parts):
+        self.parts = parts
+        self._order = np.concatenate(parts)  # Gauss point of each gathered row
+        self._where = {int(i): (w, j) for w, p in enumerate(parts) for j, i in enumerate(p)}
+
     # --- process management ---
     def _start(self, host, timeout, python):
         lsock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
@@ -224,7 +245,7 @@ class RvePool(Material):
                         raise WorkerError(f"RVE worker {w} exited with code {p.returncode} before connecting")
                 if left <= 0:
                     missing = [w for w, c in enumerate(self.chans) if c is None]
-                    raise WorkerError(f"RVE workers {', '.join(self._where(w) for w in missing[:3])}"
+                    raise WorkerError(f"RVE workers {', '.join(self._named(w) for w in missing[:3])}"
                                       f"{' ...' if len(missing) > 3 else ''} did not connect within {timeout:.0f} s")
                 lsock.settimeout(min(left, 1.0))
                 try:
@@ -249,7 +270,7 @@ class RvePool(Material):
         finally:
             lsock.close()
 
-    def _where(self, w):
+    def _named(self, w):
         return f"{w} ({self.remote.where(w)})" if self.remote else str(w)
 
     def _describe(self, w):
@@ -434,19 +455,25 @@ class RvePool(Material):
             out["surrogate"] = self.step_surrogate.astype(float)  # 1: answered by the cheap model
         return out
 
-    def save_packings(self, indices, paths):
-        """Save the committed packings of the given RVEs (Gauss-point indices) to files."""
+    def save_packings(self, indices, paths, reload=True):
+        """Save the committed packings of the given RVEs (Gauss-point indices) to files; reload
+        False: the workers go on from memory (the caller loads the files itself)."""
         per_worker = [[] for _ in range(self.n_workers)]
         for i, p in zip(indices, paths):
             if not 0 <= int(i) < self.n_points:
                 raise IndexError(f"RVE index {i} out of range 0..{self.n_points - 1}")
-            w, local = divmod(int(i), self.n_workers)[::-1]  # dealt round-robin (deal)
+            w, local = self._where[int(i)]
             per_worker[w].append([local, os.path.abspath(p)])
-        self._scatter("save", [({"items": items}, None) for items in per_worker])
+        self._scatter("save", [({"items": items, "reload": reload}, None) for items in per_worker])
 
     def save_state(self, directory):
-        self.save_packings(range(self.n_points), [os.path.join(directory, f"rve_{i:05d}.yade.bin")
-                                                  for i in range(self.n_points)])
+        paths = [os.path.join(directory, f"rve_{i:05d}.yade.bin") for i in range(self.n_points)]
+        parts = self._better_deal() if self.rebalance else None
+        self.save_packings(range(self.n_points), paths, reload=parts is None)
+        if parts is not None:  # each worker reads its new RVEs from the files just written
+            self._set_parts(parts)
+            self._scatter("load", [({"paths": [paths[i] for i in p], "replace": True}, None) for p in parts])
+            self.timing["rebalances"] += 1
         np.save(os.path.join(directory, "rve_stress.npy"), self.stress)
         np.save(os.path.join(directory, "rve_tangent.npy"), self.tangent)
         np.save(os.path.join(directory, "rve_initial_tangent.npy"), self.initial_tangent)
@@ -454,6 +481,16 @@ class RvePool(Material):
                  rve_strain=self.rve_strain, initial_stress=self.initial_stress,
                  rve_tangent=self.rve_tangent, lag=self.lag, step_dem_steps=self.step_dem_steps,
                  step_surrogate=self.step_surrogate)
+
+    def _better_deal(self):
+        """A deal by the last step's DEM steps, if it makes the slowest worker's share of them
+        REBALANCE_GAIN smaller than the present deal does; else None."""
+        cost = self.step_dem_steps.astype(float)
+        if self.n_workers < 2 or cost.sum() <= 0:
+            return None
+        parts = deal_by_cost(cost, self.n_workers)
+        now, then = (max(cost[p].sum() for p in d) for d in (self.parts, parts))
+        return parts if then < (1 - REBALANCE_GAIN) * now else None
 
     def load_state(self, directory):
         """Replace every RVE by the packing a save_state wrote (resume from a checkpoint)."""

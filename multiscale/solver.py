@@ -328,8 +328,9 @@ def run(problem, model, material, settings, increment, target=None, n_steps=None
         where = "no checkpoint written (output.checkpoint_every is 0)"
         if checkpoint_dir is not None and checkpoint_every:
             where = f"checkpoint {save_checkpoint(checkpoint_dir, model, material, state)}"
-        raise Stopped(f"stopped by {exc} during step {state.step + 1}: results up to step {state.step} are "
-                      f"valid, {where}") from None
+        msg = f"stopped by {exc} during step {state.step + 1}: results up to step {state.step} are valid, {where}"
+        log.warning("%s", msg)  # the run's log says why it ended, not only the terminal
+        raise Stopped(msg) from None
     if checkpoint_dir is not None and checkpoint_every and state.step % checkpoint_every:
         save_checkpoint(checkpoint_dir, model, material, state)
     return state

@@ -1,7 +1,7 @@
 """The example job script under a real Slurm (bench/slurm_local.sh: controller and node on this
 host). `make test-slurm` starts Slurm, runs this file and stops it; elsewhere it is skipped.
 
-The job is given a one-minute limit with the warning 30 s before it, as a user edits the
+The job is given a two-minute limit with the warning a minute before it, as a user edits the
 script (node count, time): it checkpoints at the warning, submits itself again, and the chain
 of jobs finishes the run. Up to the first stop it is bitwise the run made without Slurm (a
 checkpoint where the undisturbed run had none continues it only to round-off:
@@ -24,24 +24,31 @@ CASE = """
 type = "biaxial"
 width = 0.05
 height = 0.1
-nx = 2
-ny = 4
+nx = 4
+ny = 8
 platens = "smooth"
 confining_pressure = 1e5
 [loading]
 increment = 1e-3
-target = 0.12
+target = 0.05
 [material]
 type = "rve"
 packing = "{packing}"
 trial_mode = "continue"
+max_unbalanced = 0.05
+max_relax_steps = 20000
 [newton]
 predictor = "previous"
+criterion = "displacement"
+residual_cap = 0.1
+carry_imbalance = true
+carry_after = 8
 [output]
 fields_every = 0
 checkpoint_every = 10
 gauss_every = 1
 """
+STEPS = 50  # over a minute on two cores: the warning, a minute before the limit of two, comes first
 
 
 def test_the_example_job_checkpoints_at_the_warning_resubmits_itself_and_finishes(tmp_path, rve100):
@@ -49,7 +56,7 @@ def test_the_example_job_checkpoints_at_the_warning_resubmits_itself_and_finishe
     case.write_text(CASE.format(packing=rve100))
     assert run_cli(str(case), "--out", str(tmp_path / "local"), "--workers", "2").returncode == 0
     script = open(os.path.join(ROOT, "examples", "slurm", "run.sbatch")).read()
-    for key, value in (("nodes", "1"), ("time", "1"), ("signal", "USR1@30"),
+    for key, value in (("nodes", "1"), ("time", "2"), ("signal", "USR1@60"),
                        ("output", str(tmp_path / "job-%j.out"))):
         script, n = re.subn(rf"^#SBATCH --{key}=.*$", f"#SBATCH --{key}={value}", script, flags=re.M)
         assert n == 1, key
@@ -63,14 +70,13 @@ def test_the_example_job_checkpoints_at_the_warning_resubmits_itself_and_finishe
         assert time.time() < deadline, "the resubmitted jobs did not finish"
         time.sleep(2)
     logs = "".join(p.read_text() for p in sorted(tmp_path.glob("job-*.out")))
-    assert "resubmitting" in logs, logs[-3000:]
+    assert "resubmitting" in logs and "stopped by signal SIGUSR1" in logs, logs[-3000:]
     with open(run / "run_summary.json") as f:
         summary = json.load(f)
-    assert len(summary["resumes"]) >= 1 and summary["segments"][-1]["last_step"] == 120, summary
-    log = (run / "run.log").read_text()
-    assert "stopped" in log.lower() and "SIGUSR1" in log, log[-3000:]
+    assert len(summary["resumes"]) >= 1 and summary["segments"][-1]["last_step"] == STEPS, summary
+    assert "stopped by signal SIGUSR1" in (run / "run.log").read_text()
     a, b = rows(tmp_path / "local" / "platen.csv"), rows(run / "platen.csv")
-    assert [r["step"] for r in b] == [str(i) for i in range(1, 121)]
+    assert [r["step"] for r in b] == [str(i) for i in range(1, STEPS + 1)]
     first = summary["resumes"][0]["from_step"]
     for x, y in zip(a[:first], b[:first]):
         x.pop("wall_time_s"), y.pop("wall_time_s")

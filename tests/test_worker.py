@@ -193,6 +193,29 @@ def test_one_and_two_workers_agree(rve60):
         np.testing.assert_array_equal(results[0][4][k], results[1][4][k])
 
 
+def test_a_rebalance_at_a_checkpoint_deals_by_cost_and_changes_no_number(rve60, tmp_path):
+    # RVEs 0, 2, 4 strained ten times as much: round-robin gives them all to worker 0
+    big = np.array([1.0, 0.1, 1.0, 0.1, 1.0, 0.1])[:, None] * np.array([0.0, -1e-3, 0.0])
+    after = np.array([0.5, 0.2, 0.1, 0.3, 0.4, 0.6])[:, None] * np.array([2e-4, -1e-3, 0.0])
+    answers = {}
+    for rebalance in (False, True):
+        with RvePool(rve60, 6, workers=2, rebalance=rebalance) as pool:
+            assert [p.tolist() for p in pool.parts] == [[0, 2, 4], [1, 3, 5]]
+            pool.evaluate(big)
+            pool.commit()
+            os.makedirs(tmp_path / f"r{rebalance}")
+            pool.save_state(str(tmp_path / f"r{rebalance}"))
+            assert pool.timing["rebalances"] == int(rebalance)
+            if rebalance:  # the dearest one each, then the cheap ones to the lighter worker
+                assert [p.tolist() for p in pool.parts] == [[0, 4], [1, 2, 3, 5]], pool.parts
+            answers[rebalance] = (pool.evaluate(after), pool.micro_state()["void_ratio"])
+    (s0, t0), v0 = answers[False]
+    (s1, t1), v1 = answers[True]
+    np.testing.assert_array_equal(s0, s1)
+    np.testing.assert_array_equal(t0, t1)
+    np.testing.assert_array_equal(v0, v1)
+
+
 def test_bad_strain_arrays_are_clear_errors(rve60):
     with RvePool(rve60, 2, workers=1) as pool:
         with pytest.raises(ValueError, match=r"shape \(2, 3\)"):

@@ -73,6 +73,7 @@ class Worker:
         self.chan = chan
         self.id = worker_id
         self.scenes = []          # YADE scene index of each hosted RVE
+        self.spare = []           # scenes no RVE uses since the driver dealt this worker fewer
         self.solid = []           # ... and its solid area (the radii never change)
         self.k = 1e5
         self.min_steps = 2
@@ -92,12 +93,15 @@ class Worker:
             if not os.path.isfile(p):
                 raise RequestError(f"load: packing file {p!r} does not exist")
         self._set_stepping(h)
-        if self.scenes and not (h.get("replace") and len(paths) == len(self.scenes)):
-            raise RequestError(f"load: this worker already holds {len(self.scenes)} RVEs "
-                               "(replace them with replace=true and as many paths)")
+        if self.scenes and not h.get("replace"):
+            raise RequestError(f"load: this worker already holds {len(self.scenes)} RVEs (replace them with "
+                               "replace=true)")
         self._discard_child()
-        if not self.scenes:
-            self.scenes = [O.addScene() for _ in paths]
+        # the driver may deal this worker another set of RVEs (load balancing at a checkpoint)
+        scenes = self.scenes + self.spare
+        while len(scenes) < len(paths):
+            scenes.append(O.addScene())
+        self.scenes, self.spare = scenes[:len(paths)], scenes[len(paths):]
         stress, tangent, dt, dt_limit, solid = [], [], [], [], []
         for idx, p in zip(self.scenes, paths):
             O.switchToScene(idx)
@@ -267,7 +271,9 @@ class Worker:
             os.replace(tmp, path)
             # continue from the file, not from memory: a scene holds state that O.save leaves out
             # (the collider's), and a resume from this file must see what the run went on with
-            O.load(path)
+            # (reload false: the driver loads the files itself, dealt anew)
+            if h.get("reload", True):
+                O.load(path)
         return {"saved": len(items)}, {}
 
     # --- fork-based trial / commit ---
