@@ -119,10 +119,14 @@ netns-up:
 netns-down:
 	$(SUDO) bash bench/netns_hosts.sh down
 
+# tests that need a service of their own (root): bring it up, run them with their switch set,
+# take it down whatever they did; $(1) the service's script, $(2) the switch, $(3) the tests
+with-service = $(SUDO) bash $(1) up && { $(SUDO) env $(2)=1 $(PY) -m pytest -q -s $(3); s=$$?; \
+	$(SUDO) bash $(1) down; exit $$s; }
+
 # mpirun across the two hosts: bitwise the local run, traffic over the veth, a dead host
 test-netns: setup
-	$(SUDO) bash bench/netns_hosts.sh up
-	$(SUDO) env MULTISCALE_NETNS=1 $(PY) -m pytest -q tests/test_netns.py; s=$$?; $(SUDO) bash bench/netns_hosts.sh down; exit $$s
+	$(call with-service,bench/netns_hosts.sh,MULTISCALE_NETNS,tests/test_netns.py)
 
 # A one-node Slurm cluster on this machine (controller + node, as root) to sbatch the example job
 # scripts; installs slurm-wlm and munge the first time; config in /etc/slurm/slurm.conf
@@ -135,8 +139,7 @@ slurm-down:
 # the example job script (examples/slurm) under that Slurm: a time-limit warning, a checkpoint,
 # the job resubmitting itself, the run finished
 test-slurm: setup
-	$(SUDO) bash bench/slurm_local.sh up
-	$(SUDO) env MULTISCALE_SLURM=1 $(PY) -m pytest -q tests/test_slurm.py; s=$$?; $(SUDO) bash bench/slurm_local.sh down; exit $$s
+	$(call with-service,bench/slurm_local.sh,MULTISCALE_SLURM,tests/test_slurm.py)
 
 clean:
 	rm -rf .venv *.egg-info runs

@@ -117,7 +117,7 @@ def _pick_address(own, others):
                 if ipaddress.ip_address(a) in net:
                     return a
         raise MpiError(f"no address of this host (rank 0 on {own['host']}: {own['addresses']}) matches "
-                           f"{named!r} (${INTERFACE_ENV} or Open MPI's btl/oob_tcp_if_include)")
+                       f"{named!r} (${INTERFACE_ENV} or Open MPI's btl/oob_tcp_if_include)")
     for other in others:
         for a in other["addresses"].values():
             with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
@@ -127,7 +127,7 @@ def _pick_address(own, others):
                     continue
                 return s.getsockname()[0]
     raise MpiError(f"no route from rank 0 on {own['host']} to the other hosts: name the interface the "
-                       f"workers reach the driver on in ${INTERFACE_ENV}")
+                   f"workers reach the driver on in ${INTERFACE_ENV}")
 
 
 class Ranks:

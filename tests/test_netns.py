@@ -60,6 +60,7 @@ def test_two_hosts_give_bitwise_the_local_run_over_the_wire(tmp_path, tiny):
     log = (tmp_path / "two" / "run.log").read_text()
     assert re.search(r"rank 0 pid \d+ on hostA, rank 1 pid \d+ on hostB\), listening on 10\.77\.0\.1\b", log), log[:3000]
     # worker 1's 4 RVEs went to hostB: requests out, replies (stress, tangent, diagnostics) in
+    print(f"veth msa0: {rx1 - rx0} bytes in, {tx1 - tx0} bytes out")
     assert rx1 - rx0 > 20_000 and tx1 - tx0 > 5_000, (rx1 - rx0, tx1 - tx0)
     same_history(tmp_path / "local", tmp_path / "two")
     assert on_hosts() == {"msA": [], "msB": []}

@@ -30,7 +30,7 @@ platens = "smooth"
 confining_pressure = 1e5
 [loading]
 increment = 1e-3
-target = 0.05
+target = 0.08
 [material]
 type = "rve"
 packing = "{packing}"
@@ -48,7 +48,7 @@ fields_every = 0
 checkpoint_every = 10
 gauss_every = 1
 """
-STEPS = 50  # over a minute on two cores: the warning, a minute before the limit of two, comes first
+STEPS = 80  # over a minute on two cores: the warning, a minute before the limit of two, comes first
 
 
 def test_the_example_job_checkpoints_at_the_warning_resubmits_itself_and_finishes(tmp_path, rve100):
