@@ -189,7 +189,10 @@ def _wait(comm, tag, alive=None):
 
 def _die_with_parent():
     libc = ctypes.CDLL(None, use_errno=True)
-    libc.prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG: no orphan if this rank is killed
+    # PR_SET_PDEATHSIG: a worker dies with its rank, until its first commit (a promoted worker
+    # is a forked child, which the flag does not pass to); after that it ends, as every worker
+    # does, when the driver's connection closes
+    libc.prctl(1, signal.SIGKILL)
 
 
 def serve(comm):

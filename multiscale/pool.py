@@ -229,7 +229,7 @@ class RvePool(Material):
         try:
             lsock.bind((self.remote.listen if self.remote else host, 0))
             lsock.listen(self.n_workers)
-            address = "%s:%d" % lsock.getsockname()
+            address = self.address = "%s:%d" % lsock.getsockname()
             local = [w for w in range(self.n_workers) if not self.remote or self.remote.rank_of(w) == 0]
             self.procs = [spawn_worker(python, address, w, self.secret) if w in local else None
                           for w in range(self.n_workers)]

@@ -91,7 +91,7 @@ def build_material(case, problem, n_points):
     except ValueError as exc:  # e.g. a packing whose time step is unstable
         raise CaseError(f"material.packing: {exc}") from exc
     where = (f" over {ranks.size} MPI ranks (" + ", ".join(f"rank {r} pid {i['pid']} on {i['host']}" for r, i in
-                                                         enumerate(ranks.info)) + f"), listening on {ranks.listen}"
+                                                         enumerate(ranks.info)) + f"), listening on {pool.address}"
              if ranks else "")
     log.info("RVE pool: %d RVEs on %d workers%s (local process groups %s)", n_points, pool.n_workers, where,
              " ".join(str(p.pid) for p in pool.procs if p is not None))

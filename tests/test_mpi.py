@@ -1,5 +1,6 @@
 """Runs launched by mpirun: the FEM on rank 0, RVE workers on every rank, the same numbers as
 a single-process run; a killed rank leaves no process behind and the run resumes."""
+import json
 import os
 import re
 import signal
@@ -10,7 +11,7 @@ import time
 import pytest
 
 from conftest import ROOT
-from test_multiscale_yade import TINY, _wait_for_step, run_cli, same_history
+from test_multiscale_yade import TINY, _wait_for_step, rows, run_cli, same_history
 
 pytestmark = pytest.mark.skipif(subprocess.run(["which", "mpirun"], capture_output=True).returncode != 0,
                                 reason="mpirun is not installed")
@@ -42,6 +43,15 @@ def test_linear_elastic_under_mpirun_1_2_3_is_the_serial_solution(tmp_path):
 
 
 @pytest.fixture
+def longer(tmp_path, rve60):
+    """20 steps: a run the launcher's teardown cannot outrun once a rank or host is gone (a worker
+    promoted at a commit outlives its rank and would serve the driver to the end)."""
+    case = tmp_path / "longer.toml"
+    case.write_text(TINY.format(target=0.02, packing=rve60))
+    return case
+
+
+@pytest.fixture
 def tiny(tmp_path, rve60):
     case = tmp_path / "tiny.toml"
     case.write_text(TINY.format(target=0.004, packing=rve60))  # 2 workers, a checkpoint every 2 steps
@@ -54,13 +64,29 @@ def test_rves_under_mpirun_are_bitwise_the_local_run_with_as_many_workers(tmp_pa
     assert r.returncode == 0, r.stdout + r.stderr
     log = (tmp_path / "mpi" / "run.log").read_text()
     assert re.search(r"on 2 workers over 2 MPI ranks \(rank 0 pid \d+ on .*, rank 1 pid \d+ on .*\), listening on "
-                     r"127\.0\.0\.1", log), log[:2000]
+                     r"127\.0\.0\.1:\d+", log), log[:2000]
     same_history(tmp_path / "local", tmp_path / "mpi")
 
 
-def run_processes(marker):
-    """(pid, command line) of the processes whose command line holds marker (a run folder), and
-    of every RVE worker (their command lines name only the driver's address)."""
+def same_as_undisturbed(full, part, every=2):
+    """A resumed run against the undisturbed one: bitwise when it resumed from a checkpoint the
+    undisturbed run also wrote (every `every` steps); from a stop's checkpoint (mpirun sends the
+    driver SIGTERM) bitwise up to it, then only to round-off (docs/reliability.md)."""
+    with open(part / "run_summary.json") as f:
+        step = json.load(f)["resumes"][-1]["from_step"]
+    if step % every == 0:
+        return same_history(full, part)
+    a, b = rows(full / "platen.csv"), rows(part / "platen.csv")
+    assert len(a) == len(b)
+    for x, y in zip(a[:step], b[:step]):
+        x.pop("wall_time_s"), y.pop("wall_time_s")
+        assert x == y
+
+
+def run_processes(run):
+    """(pid, command line) of the processes of a run: those whose command line names its folder,
+    and its RVE workers (theirs name the driver's address, which run.log gives)."""
+    address = re.search(r"listening on (\S+:\d+)", (run / "run.log").read_text()).group(1)
     out = []
     for d in os.listdir("/proc"):
         if d.isdigit() and int(d) != os.getpid():
@@ -69,27 +95,26 @@ def run_processes(marker):
                     cmd = f.read().replace(b"\0", b" ").decode(errors="replace")
             except OSError:
                 continue
-            if marker in cmd or "yade_scripts.rve_worker" in cmd:
+            if str(run) in cmd or f"--connect {address} " in cmd:
                 out.append((int(d), cmd))
     return out
 
 
-def test_a_killed_rank_ends_the_job_without_orphans_and_the_run_resumes(tmp_path, tiny):
-    before = {p for p, _ in run_processes(str(tmp_path))}  # workers of other runs are not ours
+def test_a_killed_rank_ends_the_job_without_orphans_and_the_run_resumes(tmp_path, longer):
     full, part = tmp_path / "full", tmp_path / "part"
-    assert mpirun(2, str(tiny), "--out", str(full)).returncode == 0
-    proc = mpirun(2, str(tiny), "--out", str(part), wait=False)
+    assert mpirun(2, str(longer), "--out", str(full)).returncode == 0
+    proc = mpirun(2, str(longer), "--out", str(part), wait=False)
     _wait_for_step(proc, part, 3)
     log = (part / "run.log").read_text()
     rank1 = int(re.search(r"rank 1 pid (\d+)", log).group(1))
     os.kill(rank1, signal.SIGKILL)
     out, _ = proc.communicate(timeout=120)
-    assert proc.returncode != 0
+    assert proc.returncode != 0 and len(rows(part / "platen.csv")) < 20  # it ended before its end
     assert re.search(r"rank 1 .*(exited on signal 9|killed)", out, re.I | re.S), out
     deadline = time.time() + 10
-    while time.time() < deadline and [p for p, _ in run_processes(str(part)) if p not in before]:
+    while time.time() < deadline and run_processes(part):
         time.sleep(0.1)
-    assert not [c for p, c in run_processes(str(part)) if p not in before]
-    r = mpirun(2, str(tiny), "--resume", str(part))
+    assert not run_processes(part)
+    r = mpirun(2, str(longer), "--resume", str(part))
     assert r.returncode == 0, r.stdout + r.stderr
-    same_history(full, part)
+    same_as_undisturbed(full, part)

@@ -13,8 +13,8 @@ import time
 import pytest
 
 from conftest import ROOT
-from test_mpi import mpi_env
-from test_multiscale_yade import TINY, _wait_for_step, run_cli, same_history
+from test_mpi import mpi_env, same_as_undisturbed
+from test_multiscale_yade import TINY, _wait_for_step, rows, run_cli, same_history
 
 pytestmark = pytest.mark.skipif(os.environ.get("MULTISCALE_NETNS") != "1",
                                 reason="make test-netns runs it (network namespaces need root)")
@@ -44,6 +44,15 @@ def on_hosts():
 
 
 @pytest.fixture
+def longer(tmp_path, rve60):
+    """20 steps: a run the launcher's teardown cannot outrun once a rank or host is gone (a worker
+    promoted at a commit outlives its rank and would serve the driver to the end)."""
+    case = tmp_path / "longer.toml"
+    case.write_text(TINY.format(target=0.02, packing=rve60))
+    return case
+
+
+@pytest.fixture
 def tiny(tmp_path, rve60):
     case = tmp_path / "tiny.toml"
     case.write_text(TINY.format(target=0.004, packing=rve60))  # 2 workers: one on each host
@@ -58,7 +67,7 @@ def test_two_hosts_give_bitwise_the_local_run_over_the_wire(tmp_path, tiny):
     assert p.returncode == 0, out
     rx1, tx1 = veth_bytes()
     log = (tmp_path / "two" / "run.log").read_text()
-    assert re.search(r"rank 0 pid \d+ on hostA, rank 1 pid \d+ on hostB\), listening on 10\.77\.0\.1\b", log), log[:3000]
+    assert re.search(r"rank 0 pid \d+ on hostA, rank 1 pid \d+ on hostB\), listening on 10\.77\.0\.1:\d+", log), log[:3000]
     # worker 1's 4 RVEs went to hostB: requests out, replies (stress, tangent, diagnostics) in
     print(f"veth msa0: {rx1 - rx0} bytes in, {tx1 - tx0} bytes out")
     assert rx1 - rx0 > 20_000 and tx1 - tx0 > 5_000, (rx1 - rx0, tx1 - tx0)
@@ -66,21 +75,21 @@ def test_two_hosts_give_bitwise_the_local_run_over_the_wire(tmp_path, tiny):
     assert on_hosts() == {"msA": [], "msB": []}
 
 
-def test_a_dead_host_ends_the_job_without_orphans_and_the_run_resumes(tmp_path, tiny):
+def test_a_dead_host_ends_the_job_without_orphans_and_the_run_resumes(tmp_path, longer):
     full, part = tmp_path / "full", tmp_path / "part"
-    assert run_cli(str(tiny), "--out", str(full)).returncode == 0
-    p = across(tiny, "--out", part)
+    assert run_cli(str(longer), "--out", str(full)).returncode == 0
+    p = across(longer, "--out", part)
     _wait_for_step(p, part, 3)
     for pid in on_hosts()["msB"]:  # hostB goes down: every process on it is killed
         os.kill(int(pid), signal.SIGKILL)
     out, _ = p.communicate(timeout=120)
-    assert p.returncode != 0
+    assert p.returncode != 0 and len(rows(part / "platen.csv")) < 20  # it ended before its end
     assert re.search(r"hostB|10\.77\.0\.2", out), out  # the launcher names the host that died
     deadline = time.time() + 10
     while time.time() < deadline and on_hosts() != {"msA": [], "msB": []}:
         time.sleep(0.1)
     assert on_hosts() == {"msA": [], "msB": []}
-    p = across(tiny, "--resume", part)
+    p = across(longer, "--resume", part)
     out, _ = p.communicate(timeout=300)
     assert p.returncode == 0, out
-    same_history(full, part)
+    same_as_undisturbed(full, part)
