@@ -39,12 +39,16 @@ def listening(pids):
     inodes = set()
     for pid in pids:
         try:
-            for fd in os.listdir(f"/proc/{pid}/fd"):
-                target = os.readlink(f"/proc/{pid}/fd/{fd}")
-                if target.startswith("socket:["):
-                    inodes.add(target[8:-1])
+            fds = os.listdir(f"/proc/{pid}/fd")
         except OSError:  # gone meanwhile
             continue
+        for fd in fds:
+            try:  # an fd closed meanwhile is skipped, not the process's others
+                target = os.readlink(f"/proc/{pid}/fd/{fd}")
+            except OSError:
+                continue
+            if target.startswith("socket:["):
+                inodes.add(target[8:-1])
     found = []
     for table in ("/proc/net/tcp", "/proc/net/tcp6"):
         with open(table) as f:
