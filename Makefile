@@ -2,7 +2,7 @@
 # runs a small case; `make test` runs the test suite.
 SHELL := /bin/bash
 PY := .venv/bin/python
-APT_PKGS := yade python3-dolfinx python3-petsc4py python3-mpi4py python3-h5py python3-venv python3-gmsh \
+APT_PKGS := yade python3-dolfinx python3-petsc4py python3-mpi4py openmpi-bin python3-h5py python3-venv python3-gmsh \
             python3-pip python3-setuptools python3-numpy python3-scipy python3-matplotlib python3-pytest
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 SEED ?= 1

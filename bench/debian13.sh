@@ -7,7 +7,7 @@ ROOT_DIR=${1:-/var/tmp/multiscale-debian13}
 shift || true
 PROJECT=$(cd "$(dirname "$0")/.." && pwd)
 MIRROR=${DEBIAN_MIRROR:-http://deb.debian.org/debian}
-PKGS="yade python3-dolfinx python3-petsc4py python3-mpi4py python3-h5py python3-venv python3-pip \
+PKGS="yade python3-dolfinx python3-petsc4py python3-mpi4py openmpi-bin python3-h5py python3-venv python3-pip \
 python3-setuptools python3-numpy python3-scipy python3-matplotlib python3-pytest python3-gmsh make procps"
 
 command -v debootstrap >/dev/null || { apt-get update -qq && apt-get install -y -qq debootstrap; }

@@ -39,6 +39,8 @@ PY
 }
 
 up() {
+  # ip (iproute2) and unshare (util-linux) come with most Debian systems, not with every minimal one
+  command -v ip >/dev/null || { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq iproute2; }
   for ns in $A $B; do [ -e /run/netns/$ns ] || ip netns add $ns; done
   # the veth pair is made with its ends already inside the namespaces, so it never
   # appears in the real host's namespace

@@ -336,7 +336,10 @@ def main(argv=None):
     ap.add_argument("what", nargs="*", help=argparse.SUPPRESS)
     ap.add_argument("--skip-runs", action="store_true", help="model from the committed runs.csv")
     ap.add_argument("--skip-transport", action="store_true", help="use the committed transport.csv")
+    ap.add_argument("--out", default=os.path.join("docs", "scaling"), help="folder of the CSV files and the plot")
     a = ap.parse_args(argv)
+    global OUT
+    OUT = a.out
     if a.what[:1] == ["echo"]:
         return echo(a.what[1], a.what[2])
     if a.what[:1] == ["mpi-echo"]:

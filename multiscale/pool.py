@@ -316,28 +316,33 @@ class RvePool(Material):
                     raise WorkerError(f"{self._describe(w)} did not answer '{op}' within {limit:.0f} s (hung or "
                                       f"stopped; material.reply_timeout)")
                 for key, _ in ready:
-                    w, sock = key.data, key.fileobj
-                    sel.unregister(sock)
-                    try:  # a frame has begun: the rest follows at once, unless the worker died mid-frame
-                        sock.settimeout(max(left, 1.0))
-                        h, arrays = self.chans[w].recv()
-                    except socket.timeout:
-                        raise WorkerError(f"{self._describe(w)} stopped in the middle of its answer to '{op}'") from None
-                    except (protocol.ProtocolError, OSError) as exc:
-                        raise WorkerError(f"{self._describe(w)} died during '{op}': {exc}") from None
-                    finally:
-                        sock.settimeout(None)
-                    self.pids[w] = h.get("pid", self.pids[w])
-                    if h.get("op") == "error":
-                        errors[w] = str(h.get("error"))
-                    elif h.get("id") != self._rid:
-                        raise WorkerError(f"{self._describe(w)} answered request {h.get('id')} instead of {self._rid}")
-                    replies[w] = (h, arrays)
+                    w = key.data
+                    sel.unregister(key.fileobj)
+                    replies[w] = self._reply(w, op, left)
+                    if replies[w][0].get("op") == "error":
+                        errors[w] = str(replies[w][0].get("error"))
         if errors:
-            raise WorkerError(f"'{op}' failed: " + "; ".join(f"{self._describe(w)}: {e}" for w, e in sorted(errors.items())),
-                              [e for _, e in sorted(errors.items())])
+            lines = [f"{self._describe(w)}: {e}" for w, e in sorted(errors.items())]
+            raise WorkerError(f"'{op}' failed: " + "; ".join(lines), [e for _, e in sorted(errors.items())])
         self._slowest = max(self._slowest, time.monotonic() - t0)
         return replies
+
+    def _reply(self, w, op, left):
+        """Worker w's answer to request op, whose frame has begun (the selector said so)."""
+        sock = self.chans[w].sock
+        try:  # the rest follows at once, unless the worker died in the middle of it
+            sock.settimeout(max(left, 1.0))
+            h, arrays = self.chans[w].recv()
+        except socket.timeout:
+            raise WorkerError(f"{self._describe(w)} stopped in the middle of its answer to '{op}'") from None
+        except (protocol.ProtocolError, OSError) as exc:
+            raise WorkerError(f"{self._describe(w)} died during '{op}': {exc}") from None
+        finally:
+            sock.settimeout(None)
+        self.pids[w] = h.get("pid", self.pids[w])
+        if h.get("op") != "error" and h.get("id") != self._rid:
+            raise WorkerError(f"{self._describe(w)} answered request {h.get('id')} instead of {self._rid}")
+        return h, arrays
 
     def _check_timestep(self, reply, paths):
         dt, limit = reply["dt"], reply["dt_limit"]

@@ -13,8 +13,8 @@ import time
 import pytest
 
 from conftest import ROOT
-from test_mpi import mpi_env, same_as_undisturbed
-from test_multiscale_yade import TINY, _wait_for_step, rows, run_cli, same_history
+from test_mpi import longer, mpi_env, same_as_undisturbed, tiny  # noqa: F401 (fixtures)
+from test_multiscale_yade import _wait_for_step, rows, run_cli, same_history
 
 pytestmark = pytest.mark.skipif(os.environ.get("MULTISCALE_NETNS") != "1",
                                 reason="make test-netns runs it (network namespaces need root)")
@@ -41,22 +41,6 @@ def veth_bytes():
 def on_hosts():
     return {ns: subprocess.run(["ip", "netns", "pids", ns], capture_output=True, text=True).stdout.split()
             for ns in ("msA", "msB")}
-
-
-@pytest.fixture
-def longer(tmp_path, rve60):
-    """20 steps: a run the launcher's teardown cannot outrun once a rank or host is gone (a worker
-    promoted at a commit outlives its rank and would serve the driver to the end)."""
-    case = tmp_path / "longer.toml"
-    case.write_text(TINY.format(target=0.02, packing=rve60))
-    return case
-
-
-@pytest.fixture
-def tiny(tmp_path, rve60):
-    case = tmp_path / "tiny.toml"
-    case.write_text(TINY.format(target=0.004, packing=rve60))  # 2 workers: one on each host
-    return case
 
 
 def test_two_hosts_give_bitwise_the_local_run_over_the_wire(tmp_path, tiny):
