@@ -1,19 +1,22 @@
 """Scale figures (make bench-scale): what a batch and a load step cost against the worker count,
-what the transport costs per message, and a model of a step at 64 to 8192 RVEs on 16 to 1000
+what the transport costs per message, and a model of a step at 64 to 8192 RVEs on 2 to 1000
 workers fitted to those measurements.
 
-  python -m bench.scale [--skip-runs] [--skip-transport]
+  python -m bench.scale [--skip-runs] [--skip-transport] [--out DIR]
 
-Writes docs/scaling/{transport,runs,model}.csv and docs/scaling/efficiency.png:
+Writes DIR (default docs/scaling)/{transport,runs,fem,balance,model}.csv and efficiency.png:
 - transport: the driver's time per batch (one request to every worker, every reply back) with
   workers that answer at once, over the run's socket protocol (HMAC'd frames) and over MPI
   (mpi4py buffers), for W = 1, 2, 4, 8 processes on this machine (oversubscribed past 2 cores);
 - runs: the smooth biaxial case, reduced (2 x 4 elements, 32 RVEs) and paper size (8 x 16, 512
   RVEs), a few steps under `mpirun -n W`, W = 1, 2, 4, 8: wall time per batch and per step,
   orchestration overhead 1 - DEM time / (W * wall);
-- model: a load step = iterations x (slowest worker's DEM time + orchestration(W)) + FEM(R), with
-  each RVE's DEM cost drawn from the paper run's measured per-RVE DEM steps (runs/biaxial-smooth),
-  for the static round-robin deal and for a deal by the previous step's cost.
+- fem: the FEM's time per Newton iteration against Gauss points (linear-elastic runs);
+- balance: the workers' idle fraction over the paper-size smooth run (runs/biaxial-smooth, from
+  its own per-RVE DEM steps), round-robin and with the pool's rebalancing at checkpoints;
+- model: a load step = iterations x (slowest worker's busy time + orchestration(W) + FEM(R)),
+  each RVE's cost following one measured RVE of that run, for both deals, a bound (each step dealt
+  by its own cost, no driver, no FEM), a relay per host (not built) and RVEs ten times dearer.
 """
 import argparse
 import csv
