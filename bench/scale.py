@@ -12,8 +12,9 @@ Writes DIR (default docs/scaling)/{transport,runs,fem,balance,model}.csv and eff
   RVEs), a few steps under `mpirun -n W`, W = 1, 2, 4, 8: wall time per batch and per step,
   orchestration overhead 1 - DEM time / (W * wall);
 - fem: the FEM's time per Newton iteration against Gauss points (linear-elastic runs);
-- balance: the workers' idle fraction over the paper-size smooth run (runs/biaxial-smooth, from
-  its own per-RVE DEM steps), round-robin and with the pool's rebalancing at checkpoints;
+- balance: the workers' idle fraction over the paper-size smooth run (make paper's, from its own
+  per-RVE DEM steps: docs/scaling/smooth_dem_steps.csv, rewritten from runs/biaxial-smooth/gauss.h5
+  when that is here), round-robin and with the pool's rebalancing at checkpoints;
 - model: a load step = iterations x (slowest worker's busy time + orchestration(W) + FEM(R)),
   each RVE's cost following one measured RVE of that run, for both deals, a bound (each step dealt
   by its own cost, no driver, no FEM), a relay per host (not built) and RVEs ten times dearer.
@@ -199,18 +200,32 @@ def fem_cost(sizes=((8, 16), (16, 32), (32, 64))):
 
 
 # --- the model ---
-def measured_costs(run="runs/biaxial-smooth"):
-    """From the paper-size run: each RVE's DEM steps per Newton trial in each step (its step total
-    over the step's iterations), the iterations of each step, the seconds of one DEM step of one
-    RVE, and a worker's busy time over its DEM time (the rest of a trial: strain, stress, tangent)."""
-    import h5py
-    with open(os.path.join(ROOT, run, "platen.csv")) as f:
-        iters = np.array([int(r["newton_iterations"]) for r in csv.DictReader(f)])
-    with h5py.File(os.path.join(ROOT, run, "gauss.h5")) as g:
-        steps = np.array([g[k]["dem_steps"][()] for k in sorted(g)], dtype=float)
-    with open(os.path.join(ROOT, run, "run_summary.json")) as f:
+PAPER_RUN = os.path.join("docs", "paper", "smooth")  # make paper's smooth run: platen.csv, run_summary.json
+DEM_STEPS = os.path.join("docs", "scaling", "smooth_dem_steps.csv")  # its RVEs' DEM steps, a row a step
+
+
+def dem_steps_per_rve(run=os.path.join("runs", "biaxial-smooth")):
+    """Each RVE's DEM steps in each step of the paper-size smooth run (steps x RVEs): taken from
+    the run's gauss.h5 when it is here (and written to DEM_STEPS), else read from DEM_STEPS."""
+    h5 = os.path.join(ROOT, run, "gauss.h5")
+    if os.path.isfile(h5):
+        import h5py
+        with h5py.File(h5) as g:
+            steps = np.array([g[k]["dem_steps"][()] for k in sorted(g)], dtype=np.int64)
+        np.savetxt(os.path.join(ROOT, DEM_STEPS), steps, fmt="%d", delimiter=",")
+        return steps.astype(float)
+    return np.loadtxt(os.path.join(ROOT, DEM_STEPS), delimiter=",", ndmin=2)
+
+
+def measured_costs():
+    """From the paper-size smooth run: each RVE's DEM steps per Newton trial in each step (its step
+    total over the step's iterations), the iterations of each step, the seconds of one DEM step of
+    one RVE, and a worker's busy time over its DEM time (the rest of a trial: strain, stress, tangent)."""
+    steps = dem_steps_per_rve()
+    with open(os.path.join(ROOT, PAPER_RUN, "platen.csv")) as f:
+        iters = np.array([int(r["newton_iterations"]) for r in csv.DictReader(f)])[:len(steps)]
+    with open(os.path.join(ROOT, PAPER_RUN, "run_summary.json")) as f:
         seg = json.load(f)["segments"][-1]
-    iters = iters[:len(steps)]
     return (steps / np.maximum(iters, 1)[:, None], iters, seg["dem_seconds"] / steps.sum(),
             seg["trial_seconds"] / seg["dem_seconds"])
 
@@ -257,11 +272,9 @@ def idle(workers=(2, 8, 16, 64, 128)):
     """The idle fraction of the workers over the paper run (1 - mean share / largest share of each
     step's DEM steps, weighted by the step's DEM steps), before and after rebalancing: the DEM
     steps are the run's own, and a deal does not change them."""
-    import h5py
-    run = os.path.join(ROOT, "runs", "biaxial-smooth")
-    with h5py.File(os.path.join(run, "gauss.h5")) as g:
-        cost = np.array([g[k]["dem_steps"][()] for k in sorted(g)], dtype=float)
-    peak = int(np.argmax([-float(r["platen_stress"]) for r in csv.DictReader(open(os.path.join(run, "platen.csv")))]))
+    cost = dem_steps_per_rve()
+    with open(os.path.join(ROOT, PAPER_RUN, "platen.csv")) as f:
+        peak = int(np.argmax([-float(r["platen_stress"]) for r in csv.DictReader(f)]))
     rows = []
     for w in workers:
         d = dealt_over_run(cost, w)
