@@ -155,8 +155,10 @@ class Material:
     reply_timeout: float = field(_f(0.0, lo=0))
     # at each checkpoint (where every packing is written and read back anyway), deal the RVEs to
     # the workers anew by their DEM steps in the last step, when that makes the slowest worker's
-    # share 5 % smaller: band RVEs cost many times the others. The numbers do not change
-    rebalance: bool = field(_b(True))
+    # share 5 % smaller: band RVEs cost many times the others. The numbers do not change. Off by
+    # default: it paid on the paper-size run's costs, and cost 11 % of wall time on the reduced
+    # case with 4 RVEs per worker, whose costs move faster than checkpoints come (docs/scaling.md)
+    rebalance: bool = field(_b(False))
     # heterogeneous RVE fields: packing holds "{seed}" and every Gauss point gets one of packing_seeds,
     # drawn by a generator seeded with assignment_seed; () = the one packing file everywhere
     packing_seeds: tuple = field(_list(int))

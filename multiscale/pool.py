@@ -120,7 +120,7 @@ class RvePool(Material):
     def __init__(self, packing, n_points, workers=None, dem_steps_per_strain=1e5, min_dem_steps=2,
                  trial_mode="rollback", max_unbalanced=0.02, max_relax_steps=1000, tangent="kr", probe_strain=1e-4, skip_below=0.0,
                  surrogate_ratio=0.0, surrogate_refresh=1e-3, tangent_refresh="trial", reply_timeout=0.0,
-                 rebalance=True, host="127.0.0.1", remote=None,
+                 rebalance=False, host="127.0.0.1", remote=None,
                  start_timeout=120.0, python=None):
         """trial_mode "rollback": every trial starts from the committed state (exact);
         "continue": a trial within a load step continues the previous one, applying only

@@ -21,13 +21,14 @@ pytestmark = pytest.mark.skipif(os.environ.get("MULTISCALE_NETNS") != "1",
 NET = "10.77.0.0/24"
 
 
-def across(*args, hosts="10.77.0.1,10.77.0.2"):
+def across(*args, hosts="10.77.0.1,10.77.0.2", env=None):
     """mpirun started on hostA, one rank on each host, MPI's own TCP on the veth's subnet."""
     mpirun = ["mpirun", "-n", "2", "--host", hosts, "--mca", "plm_rsh_agent", os.path.join(ROOT, "bench", "netns_rsh"),
               "--mca", "oob_tcp_if_include", NET, "--mca", "btl", "tcp,self", "--mca", "btl_tcp_if_include", NET,
               sys.executable, "-m", "multiscale", "run", *map(str, args)]
     cmd = ["ip", "netns", "exec", "msA", "unshare", "--uts", "sh", "-c", "hostname hostA && exec " + shlex.join(mpirun)]
-    return subprocess.Popen(cmd, cwd=ROOT, env=mpi_env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    return subprocess.Popen(cmd, cwd=ROOT, env=dict(mpi_env(), **(env or {})), stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
 
 
 def veth_bytes():
@@ -77,3 +78,13 @@ def test_a_dead_host_ends_the_job_without_orphans_and_the_run_resumes(tmp_path, 
     out, _ = p.communicate(timeout=300)
     assert p.returncode == 0, out
     same_as_undisturbed(full, part)
+
+
+def test_an_interface_that_is_not_there_is_a_one_line_error(tmp_path, tiny):
+    p = across(tiny, "--out", tmp_path / "bad", env={"MULTISCALE_INTERFACE": "eth9"})
+    out, _ = p.communicate(timeout=120)
+    assert p.returncode != 0
+    said = r"error: no address of this host \(rank 0 on hostA: \{'msa0': '10\.77\.0\.1'\}\) matches 'eth9'"
+    assert re.search(said, out), out
+    assert "Traceback" not in out
+    assert on_hosts() == {"msA": [], "msB": []}
