@@ -26,7 +26,11 @@ VARIANTS = {
                   "output.fields_every=0"],
     "k+1%": ["material.dem_steps_per_strain=1.01e5", "output.fields_every=0"],
 }
-COLUMNS = ["case", "run", "against", "steps", "wall_s", "dem_passes_per_step", "newton_iterations_mean",
+# where each run's small files (platen.csv, case.toml, run_summary.json) are committed; the band
+# columns come from the run's gauss.h5, which is not (rerun this bench to redo them)
+COMMITTED = {"biaxial-{case}": "docs/paper/{case}", "paper-{case}-reference": "docs/paper/{case}-reference",
+             "paper-{case}-k+1%": "docs/paper/{case}-spread"}
+COLUMNS = ["case", "run", "run_files", "against", "against_files", "steps", "wall_s", "dem_passes_per_step", "newton_iterations_mean",
            "carried_steps", "residual_median_post_peak", "l2", "peak", "stress_at_10pc", "bands", "inclinations_deg"]
 
 
@@ -52,7 +56,8 @@ def compare(case, run, against):
     (curve, bands, r), (ref, ref_bands, _) = describe(run), describe(against)
     err = analysis.curve_errors(ref, curve)
     s10 = float(np.interp(0.1, *curve)) / float(np.interp(0.1, *ref)) - 1
-    return {"case": case, "run": run, "against": against, "steps": len(curve[0]), "wall_s": round(r["wall_time_s"]),
+    files = {os.path.join("runs", k.format(case=case)): v.format(case=case) for k, v in COMMITTED.items()}
+    return {"case": case, "run": run, "run_files": files[run], "against": against, "against_files": files[against], "steps": len(curve[0]), "wall_s": round(r["wall_time_s"]),
             "dem_passes_per_step": round(r["dem_passes_per_step"], 2),
             "newton_iterations_mean": round(r["newton_iterations_mean"], 2), "carried_steps": r["carried_steps"],
             "residual_median_post_peak": f"{r['residual_median_post_peak']:.3g}", "l2": round(err["l2"], 4),
@@ -67,8 +72,9 @@ def main(argv=None):
     ap.add_argument("--case", action="append", choices=("smooth", "rough"), help="default: both")
     ap.add_argument("--run", action="append", choices=sorted(VARIANTS), help="variants to run (default: all)")
     ap.add_argument("--csv", default="docs/paper/reference.csv")
+    ap.add_argument("--compare-only", action="store_true", help="run nothing: compare the runs there are")
     a = ap.parse_args(argv)
-    for case in a.case or ("smooth", "rough"):
+    for case in () if a.compare_only else a.case or ("smooth", "rough"):
         for v in a.run or sorted(VARIANTS):
             run_or_resume(case, v)
     rows = []

@@ -31,6 +31,8 @@ import time
 
 import numpy as np
 
+from multiscale.mpi import launcher_env
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 OUT = os.path.join("docs", "scaling")
 WORKERS = (1, 2, 4, 8)
@@ -119,15 +121,9 @@ def mpi_echo(rounds=ROUNDS):
         print(json.dumps({"seconds": float(np.median(times)), "cpu": cpu / rounds / (comm.size - 1)}))
 
 
-def mpi_env():
-    env = {k: v for k, v in os.environ.items() if not k.startswith("OMPI_MCA_")}
-    env.update(OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1")
-    return env
-
-
 def mpi_batch(n_workers):
     r = subprocess.run(["mpirun", "-n", str(n_workers + 1), "--oversubscribe", "--mca", "mpi_yield_when_idle", "1",
-                        sys.executable, "-m", "bench.scale", "mpi-echo"], cwd=ROOT, env=mpi_env(),
+                        sys.executable, "-m", "bench.scale", "mpi-echo"], cwd=ROOT, env=launcher_env(),
                        capture_output=True, text=True, check=True)
     out = json.loads(r.stdout.strip().splitlines()[-1])
     return out["seconds"], out["cpu"]
@@ -153,7 +149,7 @@ def run_case(name, n_workers):
            "--set", "output.checkpoint_every=0"]
     for o in CASES[name]:
         cmd += ["--set", o]
-    subprocess.run(cmd, cwd=ROOT, env=mpi_env(), check=True, stdout=subprocess.DEVNULL)
+    subprocess.run(cmd, cwd=ROOT, env=launcher_env(), check=True, stdout=subprocess.DEVNULL)
     with open(os.path.join(ROOT, out, "run_summary.json")) as f:
         seg = json.load(f)["segments"][-1]
     with open(os.path.join(ROOT, out, "platen.csv")) as f:
@@ -233,16 +229,14 @@ def measured_costs():
 def dealt_over_run(cost, n_workers, every=10):
     """Each step's worker shares of the cost (steps x workers) under the round-robin deal and
     under the pool's rebalancing (multiscale.pool: at every checkpoint, by that step's cost)."""
-    from multiscale.pool import REBALANCE_GAIN, deal, deal_by_cost
+    from multiscale.pool import better_deal, deal
     static = deal(cost.shape[1], n_workers)
     parts, out = static, {"static": [], "balanced": []}
     for s, c in enumerate(cost):
         out["static"].append([c[p].sum() for p in static])
         out["balanced"].append([c[p].sum() for p in parts])
         if (s + 1) % every == 0:  # a checkpoint after step s + 1: the pool's rule
-            new = deal_by_cost(c, n_workers)
-            if max(c[p].sum() for p in new) < (1 - REBALANCE_GAIN) * max(out["balanced"][-1]):
-                parts = new
+            parts = better_deal(c, parts) or parts
     return {k: np.array(v) for k, v in out.items()}
 
 

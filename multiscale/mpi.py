@@ -68,6 +68,15 @@ def isolate_singleton():
         os.environ.setdefault("OMPI_MCA_oob_tcp_if_include", "lo")
 
 
+def launcher_env(environ=None):
+    """The environment to start mpirun with from a process of ours: without the singleton's
+    loopback-only settings (isolate_singleton put them there once the FEM was imported; mpirun
+    brings its own), and allowed to run as root (CI does)."""
+    env = {k: v for k, v in (os.environ if environ is None else environ).items() if not k.startswith("OMPI_MCA_")}
+    env.update(OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1")
+    return env
+
+
 def _interface_address(name):
     """IPv4 address of a network interface (SIOCGIFADDR), or None."""
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:

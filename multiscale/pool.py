@@ -65,6 +65,17 @@ def deal_by_cost(cost, n_parts):
 REBALANCE_GAIN = 0.05  # re-deal when the slowest worker's share of the last step drops this much
 
 
+def better_deal(cost, parts):
+    """A deal by cost (deal_by_cost) if it makes the largest part's cost REBALANCE_GAIN smaller
+    than under the given deal; else None."""
+    cost = np.asarray(cost, dtype=float)
+    if len(parts) < 2 or cost.sum() <= 0:
+        return None
+    new = deal_by_cost(cost, len(parts))
+    now, then = (max(cost[p].sum() for p in d) for d in (parts, new))
+    return new if then < (1 - REBALANCE_GAIN) * now else None
+
+
 def _group_alive(pgid):
     """True while a process of the group still runs (zombies do not count)."""
     for d in os.listdir("/proc"):
@@ -473,7 +484,8 @@ class RvePool(Material):
 
     def save_state(self, directory):
         paths = [os.path.join(directory, f"rve_{i:05d}.yade.bin") for i in range(self.n_points)]
-        parts = self._better_deal() if self.rebalance else None
+        # by the last step's DEM steps
+        parts = better_deal(self.step_dem_steps, self.parts) if self.rebalance else None
         self.save_packings(range(self.n_points), paths, reload=parts is None)
         if parts is not None:  # each worker reads its new RVEs from the files just written
             self._set_parts(parts)
@@ -486,16 +498,6 @@ class RvePool(Material):
                  rve_strain=self.rve_strain, initial_stress=self.initial_stress,
                  rve_tangent=self.rve_tangent, lag=self.lag, step_dem_steps=self.step_dem_steps,
                  step_surrogate=self.step_surrogate)
-
-    def _better_deal(self):
-        """A deal by the last step's DEM steps, if it makes the slowest worker's share of them
-        REBALANCE_GAIN smaller than the present deal does; else None."""
-        cost = self.step_dem_steps.astype(float)
-        if self.n_workers < 2 or cost.sum() <= 0:
-            return None
-        parts = deal_by_cost(cost, self.n_workers)
-        now, then = (max(cost[p].sum() for p in d) for d in (self.parts, parts))
-        return parts if then < (1 - REBALANCE_GAIN) * now else None
 
     def load_state(self, directory):
         """Replace every RVE by the packing a save_state wrote (resume from a checkpoint)."""

@@ -11,26 +11,19 @@ import time
 import pytest
 
 from conftest import ROOT
+from multiscale.mpi import launcher_env
 from test_multiscale_yade import TINY, _wait_for_step, rows, run_cli, same_history
 
 pytestmark = pytest.mark.skipif(subprocess.run(["which", "mpirun"], capture_output=True).returncode != 0,
                                 reason="mpirun is not installed")
 
 
-def mpi_env():
-    # a test process that imported the FEM has set the singleton's loopback-only settings in
-    # its environment; mpirun brings its own
-    env = {k: v for k, v in os.environ.items() if not k.startswith("OMPI_MCA_")}
-    env.update(OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1")
-    return env
-
-
 def mpirun(n, *args, wait=True):
     cmd = ["mpirun", "-n", str(n), "--oversubscribe", sys.executable, "-m", "multiscale", "run", *args]
     if not wait:
-        return subprocess.Popen(cmd, cwd=ROOT, env=mpi_env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+        return subprocess.Popen(cmd, cwd=ROOT, env=launcher_env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                 text=True, start_new_session=True)
-    return subprocess.run(cmd, cwd=ROOT, env=mpi_env(), capture_output=True, text=True, timeout=600)
+    return subprocess.run(cmd, cwd=ROOT, env=launcher_env(), capture_output=True, text=True, timeout=600)
 
 
 def test_linear_elastic_under_mpirun_1_2_3_is_the_serial_solution(tmp_path):

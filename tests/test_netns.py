@@ -13,7 +13,8 @@ import time
 import pytest
 
 from conftest import ROOT
-from test_mpi import longer, mpi_env, same_as_undisturbed, tiny  # noqa: F401 (fixtures)
+from multiscale.mpi import launcher_env
+from test_mpi import longer, same_as_undisturbed, tiny  # noqa: F401 (fixtures)
 from test_multiscale_yade import _wait_for_step, rows, run_cli, same_history
 
 pytestmark = pytest.mark.skipif(os.environ.get("MULTISCALE_NETNS") != "1",
@@ -27,7 +28,7 @@ def across(*args, hosts="10.77.0.1,10.77.0.2", env=None):
               "--mca", "oob_tcp_if_include", NET, "--mca", "btl", "tcp,self", "--mca", "btl_tcp_if_include", NET,
               sys.executable, "-m", "multiscale", "run", *map(str, args)]
     cmd = ["ip", "netns", "exec", "msA", "unshare", "--uts", "sh", "-c", "hostname hostA && exec " + shlex.join(mpirun)]
-    return subprocess.Popen(cmd, cwd=ROOT, env=dict(mpi_env(), **(env or {})), stdout=subprocess.PIPE,
+    return subprocess.Popen(cmd, cwd=ROOT, env=dict(launcher_env(), **(env or {})), stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)
 
 
