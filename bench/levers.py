@@ -19,19 +19,24 @@ BASE = ["problem.nx=2", "problem.ny=4"]
 STEP_TANGENT = ["material.tangent=perturbation", "material.tangent_refresh=step"]
 # before: the paper cases' settings before the levers (no predictor; 1000 relaxation steps at
 # most, a limit no RVE of these runs reached); predictor: the committed settings;
-# pstep: the perturbation tangent probed once per step (material.tangent_refresh = "step")
+# pstep: the perturbation tangent probed once per step (material.tangent_refresh = "step");
 RELAX = ["material.max_relax_steps=1000"]
 VARIANTS = {
     "before": ["newton.predictor=none"] + RELAX,
     "predictor": RELAX,
     "predictor_pstep": RELAX + STEP_TANGENT,
+    # inertial: each RVE's DEM steps per unit strain by its mean stress (material.strain_rate)
+    "inertial": RELAX + ["material.strain_rate=inertial"],
+    # the chaotic spread: k 1 % higher, a change with no physical meaning
+    "predictor_k+1%": RELAX + ["material.dem_steps_per_strain=1.01e5"],
     "predictor_pstep_residual": RELAX + STEP_TANGENT + ["newton.criterion=residual", "newton.residual_cap=0.1"],
     "reference": ["material.trial_mode=rollback", "material.tangent=perturbation", "loading.increment=5e-4",
                   "newton.displacement_rtol=5e-3", "newton.carry_after=16"],
 }
 COLUMNS = ["variant", "overrides", "status", "wall_s", "steps", "dem_passes_per_step", "newton_iterations_mean",
            "newton_iterations_post_peak", "carried_steps", "cutbacks", "residual_median_post_peak", "residual_max",
-           "peak_kpa", "stress_at_10pc_kpa", "l2_vs_reference", "peak_vs_reference"]
+           "peak_kpa", "stress_at_10pc_kpa", "l2_vs_reference", "peak_vs_reference", "l2_vs_predictor",
+           "peak_vs_predictor", "at_10pc_vs_predictor"]
 
 
 def main(argv=None):
@@ -45,6 +50,8 @@ def main(argv=None):
     done = {n: r for n, r in runs.items() if r[1] == "ok"}
     ref = done.get("reference")
     ref_curve = analysis.platen_curve(ref[0]) if ref else None
+    base = done.get("predictor")
+    base_curve = analysis.platen_curve(base[0]) if base else None
     rows = []
     for n, (folder, status, wall) in runs.items():
         row = {"variant": n, "overrides": " ".join(VARIANTS[n]), "status": status, "wall_s": round(wall, 1)}
@@ -61,6 +68,11 @@ def main(argv=None):
             if ref_curve is not None and n != "reference":
                 err = analysis.curve_errors(ref_curve, (e, s))
                 row["l2_vs_reference"], row["peak_vs_reference"] = round(err["l2"], 4), round(err["peak"], 4)
+            if base_curve is not None and n != "predictor":
+                err = analysis.curve_errors(base_curve, (e, s))
+                at = float(np.interp(0.1, e, s)) / float(np.interp(0.1, *base_curve)) - 1
+                row.update(l2_vs_predictor=round(err["l2"], 4), peak_vs_predictor=round(err["peak"], 4),
+                           at_10pc_vs_predictor=round(at, 4))
         rows.append(row)
         print(", ".join(f"{k} {row.get(k, '')}" for k in COLUMNS))
     os.makedirs(os.path.dirname(a.csv), exist_ok=True)

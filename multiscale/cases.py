@@ -116,12 +116,19 @@ class Loading:
     steps: int = field(_i(0, lo=0))  # > 0: stop after this many steps even before the target
 
 
+RATE_FACTOR = 4.0  # material.strain_rate "inertial": DEM steps per unit strain within k/4..4k
+
+
 @dataclasses.dataclass(frozen=True)
 class Material:
     type: str = field(_s("rve", ("rve", "linear_elastic")))
     packing: str = field(_s("rve/rve_400.yade.bin"))
     dem_steps_per_strain: float = field(_f(1e5, lo=0, lo_open=True))
     min_dem_steps: int = field(_i(2, lo=1))
+    # "constant": every RVE takes dem_steps_per_strain (k); "inertial": each RVE k sqrt(p0/p), p its
+    # mean stress at the step's start and p0 its initial one, so that its inertial number
+    # I = (strain rate) d sqrt(rho/p) stays what k gives at p0 (within k/4..4k: p0/16..16 p0)
+    strain_rate: str = field(_s("constant", ("constant", "inertial")))
     workers: int = field(_i(0, lo=0))  # 0 = number of cores
     # rollback: every Newton trial from the converged state (exact); continue: each trial
     # continues the previous one with only the change applied (cheaper, path-dependent)

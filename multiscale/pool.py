@@ -20,7 +20,7 @@ import numpy as np
 
 from multiscale import cases, protocol
 from multiscale.material import Material, MaterialError, TrialError, check_strain_increment
-from multiscale.tensors import largest_component, stress_ratio
+from multiscale.tensors import largest_component, mean_and_deviatoric, stress_ratio
 
 log = logging.getLogger("multiscale")
 
@@ -74,6 +74,18 @@ def better_deal(cost, parts):
     new = deal_by_cost(cost, len(parts))
     now, then = (max(cost[p].sum() for p in d) for d in (parts, new))
     return new if then < (1 - REBALANCE_GAIN) * now else None
+
+
+def inertial_rate(k, initial_stress, stress):
+    """DEM steps per unit strain for each RVE that keep its inertial number what k gives at its
+    initial mean stress p0: I = (strain rate) d sqrt(rho/p), so k sqrt(p0/p). A more loaded RVE
+    may strain faster, a looser one slower; bounded to k/F..kF (F = cases.RATE_FACTOR), and an RVE
+    without compression gets kF."""
+    p0 = -mean_and_deviatoric(initial_stress)[0]
+    p = -mean_and_deviatoric(stress)[0]
+    f = cases.RATE_FACTOR
+    ratio = np.divide(p0, p, out=np.full_like(p, f * f), where=p > 0)
+    return k * np.sqrt(np.clip(ratio, 1 / f ** 2, f ** 2))
 
 
 def _group_alive(pgid):
@@ -131,7 +143,7 @@ class RvePool(Material):
     def __init__(self, packing, n_points, workers=None, dem_steps_per_strain=1e5, min_dem_steps=2,
                  trial_mode="rollback", max_unbalanced=0.02, max_relax_steps=1000, tangent="kr", probe_strain=1e-4, skip_below=0.0,
                  surrogate_ratio=0.0, surrogate_refresh=1e-3, tangent_refresh="trial", reply_timeout=0.0,
-                 rebalance=False, host="127.0.0.1", remote=None,
+                 rebalance=False, strain_rate="constant", host="127.0.0.1", remote=None,
                  start_timeout=120.0, python=None):
         """trial_mode "rollback": every trial starts from the committed state (exact);
         "continue": a trial within a load step continues the previous one, applying only
@@ -154,7 +166,9 @@ class RvePool(Material):
             dem_steps_per_strain=dem_steps_per_strain, min_dem_steps=min_dem_steps, trial_mode=trial_mode,
             max_unbalanced=max_unbalanced, max_relax_steps=max_relax_steps, tangent=tangent,
             probe_strain=probe_strain, skip_strain_change=skip_below, surrogate_ratio=surrogate_ratio,
-            surrogate_refresh=surrogate_refresh, tangent_refresh=tangent_refresh, reply_timeout=reply_timeout))
+            surrogate_refresh=surrogate_refresh, tangent_refresh=tangent_refresh, reply_timeout=reply_timeout,
+            strain_rate=strain_rate))
+        self.strain_rate = strain_rate
         self.reply_timeout, self._slowest = float(reply_timeout), 0.0
         if tangent_refresh != "trial" and trial_mode != "continue":
             raise cases.CaseError("material.tangent_refresh must be 'trial' unless material.trial_mode is 'continue'")
@@ -374,12 +388,13 @@ class RvePool(Material):
                              "in one trial)")
         t0 = time.perf_counter()
         head = {"continue": self.trial_mode == "continue" and not self._fresh}
+        arrays = {"dstrain": de}
         if self.surrogate_ratio > 0:
             send, guess = self._select(de)
-            reply = self._scatter("trial", [(head, {"dstrain": send[p], "active": self._dem[p]})
-                                            for p in self.parts])
-        else:
-            reply = self._scatter("trial", [(head, {"dstrain": de[p]}) for p in self.parts])
+            arrays = {"dstrain": send, "active": self._dem}
+        if self.strain_rate == "inertial":  # by the committed state: one rate a step
+            arrays["rate"] = inertial_rate(self.k, self.initial_stress, self.stress)
+        reply = self._scatter("trial", [(head, {key: a[p] for key, a in arrays.items()}) for p in self.parts])
         self._fresh = False
         wall = time.perf_counter() - t0
         cat = self._gather(reply)

@@ -87,7 +87,8 @@ def build_material(case, problem, n_points):
                        max_relax_steps=m.max_relax_steps, tangent=m.tangent, probe_strain=m.probe_strain,
                        skip_below=m.skip_strain_change, surrogate_ratio=m.surrogate_ratio,
                        surrogate_refresh=m.surrogate_refresh, tangent_refresh=m.tangent_refresh,
-                       reply_timeout=m.reply_timeout, rebalance=m.rebalance)
+                       reply_timeout=m.reply_timeout, rebalance=m.rebalance,
+                       strain_rate=m.strain_rate)
     except ValueError as exc:  # e.g. a packing whose time step is unstable
         raise CaseError(f"material.packing: {exc}") from exc
     where = (f" over {ranks.size} MPI ranks (" + ", ".join(f"rank {r} pid {i['pid']} on {i['host']}" for r, i in

@@ -14,7 +14,7 @@ import pytest
 from bench import fuzz
 from conftest import ROOT, alive_groups
 from multiscale import cases, protocol
-from multiscale.pool import RvePool, WorkerError
+from multiscale.pool import RvePool, WorkerError, inertial_rate
 
 STEP = np.array([0.0, -1e-3, 0.0])
 
@@ -45,6 +45,10 @@ def test_bad_requests_get_clear_errors_and_garbage_ends_the_worker(rve60):
              r"material\.dem_steps_per_strain must be > 0"),
             ({"op": "load", "id": 9, "paths": [rve60, rve60], "probe_strain": 0.1}, None,
              r"material\.probe_strain must be <= 0\.05"),
+            # per-RVE strain rates: one positive rate each, at most RATE_FACTOR x k (1e5 here)
+            ({"op": "trial", "id": 10}, {"dstrain": np.zeros((2, 3)), "rate": np.array([1e5, 0.0])}, r"'rate' must"),
+            ({"op": "trial", "id": 11}, {"dstrain": np.zeros((2, 3)), "rate": np.full(2, 5e5)}, r"in \(0, 400000\]"),
+            ({"op": "trial", "id": 12}, {"dstrain": np.zeros((2, 3)), "rate": np.ones(3)}, r"shape \(2,\)"),
         ]:
             chan.send(head, arrays)
             h, _ = chan.recv()
@@ -114,6 +118,40 @@ def test_unchanged_rves_are_skipped_and_their_change_adds_up(rve60):
         RvePool(rve60, 1, workers=1, tangent="perturbation", probe_strain=0.1)
     with pytest.raises(cases.CaseError, match="material.trial_mode must be one of"):
         RvePool(rve60, 1, workers=1, trial_mode="forward")
+
+
+def test_inertial_rate_keeps_the_inertial_number():
+    p0 = np.array([-1e5, -1e5, 0.0])  # Mandel, compression negative
+    stress = np.array([p0, 4 * p0, p0 / 4, 100 * p0, -p0, [-3e5, -1e5, 5e4]])
+    rate = inertial_rate(1e5, np.tile(p0, (len(stress), 1)), stress)
+    # p = p0 gives k exactly; k sqrt(p0/p) between; k/4..4k at the ends and without compression;
+    # the deviator does not count (mean stress 2e5 in the last row)
+    np.testing.assert_allclose(rate, [1e5, 5e4, 2e5, 2.5e4, 4e5, 1e5 / np.sqrt(2)], rtol=1e-15)
+    assert rate[0] == 1e5
+
+
+def test_inertial_strain_rate_sets_each_rves_dem_steps_by_its_pressure(rve60):
+    """The first step (every RVE at its initial stress) is bitwise the constant rate's; after a
+    committed compression each RVE takes ceil(k sqrt(p0/p) |de|) + 1 steps, p its committed stress."""
+    de = np.array([[0.0, -2e-3, 0.0], [0.0, -1e-3, 0.0]])
+    out = {}
+    for rate in ("constant", "inertial"):
+        with RvePool(rve60, 2, workers=1, trial_mode="continue", strain_rate=rate, max_unbalanced=1.0) as pool:
+            first = pool.evaluate(de)
+            first_steps = pool.diagnostics["dem_steps"].copy()
+            pool.commit()
+            expect = np.ceil(inertial_rate(pool.k, pool.initial_stress, pool.stress) * 1e-3).astype(int) + 1
+            pool.evaluate(np.tile([0.0, -1e-3, 0.0], (2, 1)))
+            out[rate] = first, first_steps, pool.diagnostics["dem_steps"].copy(), expect
+    for a, b in zip(out["constant"][0], out["inertial"][0]):
+        np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(out["constant"][1], out["inertial"][1])
+    assert out["constant"][2].tolist() == [101, 101]
+    # the RVE compressed twice as much carries more mean stress and strains faster
+    assert out["inertial"][2].tolist() == out["inertial"][3].tolist()
+    assert out["inertial"][2][0] < out["inertial"][2][1] < 101
+    with pytest.raises(cases.CaseError, match="material.strain_rate must be one of"):
+        RvePool(rve60, 1, workers=1, strain_rate="adaptive")
 
 
 def test_initial_tangent_is_kept_and_a_torn_rve_is_a_trial_error(rve60):

@@ -192,13 +192,14 @@ class Worker:
             tangent[:, :, c] = (msg[1]["stress"] - base) / (sign[:, c:c + 1] * self.probe)
         return tangent, steps
 
-    def _compute_trial(self, de, previous=None, direction=None, active=None, tangent=None):
+    def _compute_trial(self, de, previous=None, direction=None, active=None, tangent=None, rate=None):
         """Apply de[j] to every RVE j; with ``previous`` (the last trial's output), an RVE
         whose de[j] is within skip_below of zero is not stepped and keeps its previous answer.
         An RVE outside ``active`` (default all) is not stepped and answers NaN: the driver
         answers for it with a cheap model (material.surrogate_ratio).
         ``direction`` (the trial's whole increment, default de) signs the tangent probes.
         ``tangent`` (m, 3, 3): answer with it instead of a new one (tangent_refresh "step").
+        ``rate`` (m,): each RVE's DEM steps per unit strain (default the load request's k).
         Returns (head, out, stepped) with stepped the mask of RVEs that were run."""
         direction = de if direction is None else direction
         m = len(self.scenes)
@@ -220,7 +221,7 @@ class Worker:
                 continue
             O.switchToScene(idx)
             t = time.perf_counter()
-            n = dem.apply_strain(de[j], self.k, self.min_steps)
+            n = dem.apply_strain(de[j], self.k if rate is None else float(rate[j]), self.min_steps)
             # a rearrangement inside the RVE (a force chain buckling) can leave it out of
             # equilibrium: relax at zero strain rate, in chunks, only while it stays so
             extra, unb = 0, dem.utils.unbalancedForce()
@@ -289,13 +290,13 @@ class Worker:
             os.close(res)
             os.waitpid(pid, 0)
 
-    def _child_loop(self, de, active, cmd_r, res_w):
+    def _child_loop(self, de, active, rate, cmd_r, res_w):
         """Body of a trial child: compute, report, then wait for commit, another trial or the end."""
         applied, out, first = np.zeros_like(de), None, None
         while True:
             try:
                 head, out, stepped = self._compute_trial(de - applied, out, direction=de, active=active,
-                                                         tangent=first)
+                                                         tangent=first, rate=rate)
                 if self.refresh == "step" and first is None:
                     first = out["tangent"].copy()
                 # a skipped RVE's change is not applied: it adds up until it is worth a run
@@ -307,7 +308,7 @@ class Worker:
             if msg is None or msg[0].get("cmd") not in ("commit", "continue"):
                 os._exit(0)
             if msg[0]["cmd"] == "continue":
-                de, active = msg[1]["dstrain"], msg[1].get("active")
+                de, active, rate = msg[1]["dstrain"], msg[1].get("active"), msg[1].get("rate")
                 active = None if active is None else active.astype(bool)  # bools travel as uint8
                 continue
             os.close(cmd_r)
@@ -328,10 +329,16 @@ class Worker:
             if active.shape != (len(self.scenes),) or active.dtype != np.uint8 or active.max(initial=0) > 1:
                 raise RequestError(f"trial: 'active' must be a bool array of shape ({len(self.scenes)},)")
             active = active.astype(bool)
+        rate = arrays.get("rate")
+        top = cases.RATE_FACTOR * self.k
+        if rate is not None and (rate.shape != (len(self.scenes),) or rate.dtype.kind != "f"
+                                 or not np.all((rate > 0) & (rate <= top))):
+            raise RequestError(f"trial: 'rate' must be a float array of shape ({len(self.scenes)},) of DEM steps "
+                               f"per unit strain in (0, {top:g}] ({cases.RATE_FACTOR:g} x the load request's k)")
         t0 = time.perf_counter()
         if h.get("continue") and self.child is not None:
-            _send_pipe(self.child[1], {"cmd": "continue"}, {"dstrain": de} if active is None
-                       else {"dstrain": de, "active": active})
+            sent = {"dstrain": de, "active": active, "rate": rate}
+            _send_pipe(self.child[1], {"cmd": "continue"}, {k: v for k, v in sent.items() if v is not None})
             t1 = t2 = time.perf_counter()
         else:
             self._discard_child()
@@ -342,7 +349,7 @@ class Worker:
             if pid == 0:
                 os.close(res_r)
                 os.close(cmd_w)
-                self._child_loop(de, active, cmd_r, res_w)
+                self._child_loop(de, active, rate, cmd_r, res_w)
             t2 = time.perf_counter()
             os.close(res_w)
             os.close(cmd_r)
