@@ -63,16 +63,19 @@ def main(argv=None):
                        newton_iterations_post_peak=round(r["newton_iterations_post_peak"], 2),
                        carried_steps=r["carried_steps"], cutbacks=r["cutbacks_total"],
                        residual_median_post_peak=f"{r['residual_median_post_peak']:.3g}",
-                       residual_max=f"{r['residual_max']:.3g}", peak_kpa=round(s.max() / 1e3, 1),
-                       stress_at_10pc_kpa=round(float(np.interp(0.1, e, s)) / 1e3, 1))
+                       residual_max=f"{r['residual_max']:.3g}", peak_kpa=round(s.max() / 1e3, 1))
+            reached = e[-1] >= 0.1 - 1e-9  # a stopped run has no stress at 10 %
+            if reached:
+                row["stress_at_10pc_kpa"] = round(float(np.interp(0.1, e, s)) / 1e3, 1)
             if ref_curve is not None and n != "reference":
                 err = analysis.curve_errors(ref_curve, (e, s))
                 row["l2_vs_reference"], row["peak_vs_reference"] = round(err["l2"], 4), round(err["peak"], 4)
             if base_curve is not None and n != "predictor":
                 err = analysis.curve_errors(base_curve, (e, s))
-                at = float(np.interp(0.1, e, s)) / float(np.interp(0.1, *base_curve)) - 1
-                row.update(l2_vs_predictor=round(err["l2"], 4), peak_vs_predictor=round(err["peak"], 4),
-                           at_10pc_vs_predictor=round(at, 4))
+                row.update(l2_vs_predictor=round(err["l2"], 4), peak_vs_predictor=round(err["peak"], 4))
+                if reached:
+                    at = float(np.interp(0.1, e, s)) / float(np.interp(0.1, *base_curve)) - 1
+                    row["at_10pc_vs_predictor"] = round(at, 4)
         rows.append(row)
         print(", ".join(f"{k} {row.get(k, '')}" for k in COLUMNS))
     os.makedirs(os.path.dirname(a.csv), exist_ok=True)

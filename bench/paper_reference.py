@@ -6,7 +6,9 @@ Runs (each resumable: an interrupted run continues from its checkpoint with unch
 The fast run is the one `make paper` wrote (runs/biaxial-<case>). Distances (docs/paper/reference.csv):
 relative L2 over the curve, peak, stress at 10 %, band count and inclination, each of a run
 against the reference, and the spread: the fast settings with 1 % more DEM steps per unit
-strain, a change with no physical meaning, against the fast run.
+strain, a change with no physical meaning, against the fast run. The fast settings before the
+inertial strain rate (material.strain_rate = "constant") are compared too, where their runs are
+kept (runs/biaxial-<case>-constant, runs/paper-<case>-constant-k+1%).
 """
 import argparse
 import csv
@@ -21,15 +23,22 @@ from multiscale import analysis, report
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 VARIANTS = {
-    # half the load step, twice the Newton tolerance, no carried imbalance before iteration 16
+    # half the load step, twice the Newton tolerance, no carried imbalance before iteration 16, and
+    # every RVE at k (the strain rate the fast settings raise where an RVE's pressure allows)
     "reference": ["loading.increment=5e-4", "newton.displacement_rtol=5e-3", "newton.carry_after=16",
-                  "output.fields_every=0"],
+                  "material.strain_rate=constant", "output.fields_every=0"],
     "k+1%": ["material.dem_steps_per_strain=1.01e5", "output.fields_every=0"],
 }
 # where each run's small files (platen.csv, case.toml, run_summary.json) are committed; the band
 # columns come from the run's gauss.h5, which is not (rerun this bench to redo them)
 COMMITTED = {"biaxial-{case}": "docs/paper/{case}", "paper-{case}-reference": "docs/paper/{case}-reference",
-             "paper-{case}-k+1%": "docs/paper/{case}-spread"}
+             "paper-{case}-k+1%": "docs/paper/{case}-spread",
+             "biaxial-{case}-constant": "docs/paper/{case}-constant",
+             "paper-{case}-constant-k+1%": "docs/paper/{case}-constant-spread"}
+# (run, against) pairs by COMMITTED's keys
+PAIRS = [("biaxial-{case}", "paper-{case}-reference"), ("paper-{case}-k+1%", "paper-{case}-reference"),
+         ("paper-{case}-k+1%", "biaxial-{case}"), ("biaxial-{case}-constant", "paper-{case}-reference"),
+         ("paper-{case}-constant-k+1%", "biaxial-{case}-constant"), ("biaxial-{case}", "biaxial-{case}-constant")]
 COLUMNS = ["case", "run", "run_files", "against", "against_files", "steps", "wall_s", "dem_passes_per_step", "newton_iterations_mean",
            "carried_steps", "residual_median_post_peak", "l2", "peak", "stress_at_10pc", "bands", "inclinations_deg"]
 
@@ -79,10 +88,8 @@ def main(argv=None):
             run_or_resume(case, v)
     rows = []
     for case in ("smooth", "rough"):  # every comparison whose runs exist
-        fast = os.path.join("runs", f"biaxial-{case}")
-        ref = os.path.join("runs", f"paper-{case}-reference")
-        spread = os.path.join("runs", f"paper-{case}-k+1%")
-        for run, against in ((fast, ref), (spread, ref), (spread, fast)):
+        for pair in PAIRS:
+            run, against = (os.path.join("runs", k.format(case=case)) for k in pair)
             if all(os.path.isfile(os.path.join(ROOT, d, "platen.csv")) for d in (run, against)):
                 rows.append(compare(case, run, against))
                 print(", ".join(f"{k} {rows[-1][k]}" for k in COLUMNS))
