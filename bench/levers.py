@@ -19,7 +19,7 @@ BASE = ["problem.nx=2", "problem.ny=4"]
 STEP_TANGENT = ["material.tangent=perturbation", "material.tangent_refresh=step"]
 # before: the paper cases' settings before the levers (no predictor; 1000 relaxation steps at
 # most, a limit no RVE of these runs reached); predictor: the committed settings;
-# pstep: the perturbation tangent probed once per step (material.tangent_refresh = "step");
+# pstep: the perturbation tangent probed once per step (material.tangent_refresh = "step")
 RELAX = ["material.max_relax_steps=1000"]
 VARIANTS = {
     "before": ["newton.predictor=none"] + RELAX,

@@ -131,8 +131,11 @@ def _wait_for_step(proc, run, step):
 @pytest.mark.parametrize("trials", ["rollback", "continue"])
 def test_kill_9_of_the_driver_mid_step_then_resume_is_bitwise_the_undisturbed_run(tmp_path, rve100, trials):
     """Every worker continues from the packing files it just wrote at a checkpoint (a scene in
-    memory holds collider state that O.save leaves out), so a resume sees what the run saw."""
-    case = _continue_case(tmp_path, rve100, trials=trials)
+    memory holds collider state that O.save leaves out), so a resume sees what the run saw.
+    Continue trials as in the paper cases, with the inertial strain rate: each step's rates come
+    from the committed stresses, which the checkpoint holds."""
+    case = _continue_case(tmp_path, rve100, trials=trials,
+                          extra='strain_rate = "inertial"' if trials == "continue" else "")
     full, part = tmp_path / "full", tmp_path / "part"
     assert run_cli(str(case), "--out", str(full)).returncode == 0
     proc = subprocess.Popen([sys.executable, "-m", "multiscale", "run", str(case), "--out", str(part)], cwd=ROOT,
