@@ -29,6 +29,9 @@ VARIANTS = {
     "inertial": RELAX + ["material.strain_rate=inertial"],
     # the chaotic spread: k 1 % higher, a change with no physical meaning
     "predictor_k+1%": RELAX + ["material.dem_steps_per_strain=1.01e5"],
+    "inertial_k+1%": RELAX + ["material.strain_rate=inertial", "material.dem_steps_per_strain=1.01e5"],
+    # the inertial rate with k = 7e4 at p0: I = 7e-4 instead of 5e-4, still under 1e-3
+    "inertial_k7e4": RELAX + ["material.strain_rate=inertial", "material.dem_steps_per_strain=7e4"],
     "predictor_pstep_residual": RELAX + STEP_TANGENT + ["newton.criterion=residual", "newton.residual_cap=0.1"],
     "reference": ["material.trial_mode=rollback", "material.tangent=perturbation", "loading.increment=5e-4",
                   "newton.displacement_rtol=5e-3", "newton.carry_after=16"],
