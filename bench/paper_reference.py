@@ -20,6 +20,7 @@ import numpy as np
 
 from bench.speed_accuracy import _band_input
 from multiscale import analysis, report
+from multiscale.plots import read_csv
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 VARIANTS = {
@@ -76,13 +77,48 @@ def compare(case, run, against):
             + " vs " + " ".join(f"{analysis.inclination_from_horizontal(b['angle_deg']):.0f}" for b in ref_bands)}
 
 
+DESCENT_SLOPE = -5e6  # Pa per unit strain: a step steeper than this belongs to the drop as the band forms
+DESCENT_RUNS = ["{case}", "{case}-spread", "{case}-constant", "{case}-constant-spread", "{case}-reference"]
+
+
+def descent(folder):
+    """The drop as the band forms, from a committed platen.csv: the run of consecutive steps around
+    the steepest one whose slope is steeper than DESCENT_SLOPE. If its length in steps stays while its
+    length in strain shrinks with the load step, the step does not resolve it (a vertical or
+    snapping-back path under displacement control)."""
+    d = {k: np.asarray(v, dtype=float) for k, v in read_csv(os.path.join(ROOT, folder, "platen.csv")).items()}
+    e, s = d["axial_strain"], -d["platen_stress"]
+    h, drop = e[1] - e[0], np.diff(s)
+    a = b = int(np.argmin(drop))
+    while a > 0 and drop[a - 1] < DESCENT_SLOPE * h:
+        a -= 1
+    while b < len(drop) - 1 and drop[b + 1] < DESCENT_SLOPE * h:
+        b += 1
+    return {"files": folder, "load_step": h, "from_strain": round(e[a], 5), "to_strain": round(e[b + 1], 5),
+            "steps": b - a + 1, "from_kpa": round(s[a] / 1e3, 1), "to_kpa": round(s[b + 1] / 1e3, 1),
+            "mean_slope_mpa": round((s[b + 1] - s[a]) / (e[b + 1] - e[a]) / 1e6, 1),
+            "steepest_kpa_per_step": round(drop.min() / 1e3, 1)}
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--case", action="append", choices=("smooth", "rough"), help="default: both")
     ap.add_argument("--run", action="append", choices=sorted(VARIANTS), help="variants to run (default: all)")
     ap.add_argument("--csv", default="docs/paper/reference.csv")
     ap.add_argument("--compare-only", action="store_true", help="run nothing: compare the runs there are")
+    ap.add_argument("--descent", action="store_true", help="run nothing: measure the drop as the band forms in "
+                    "the committed platen.csv files (writes docs/paper/descent.csv)")
     a = ap.parse_args(argv)
+    if a.descent:
+        rows = [descent(os.path.join("docs", "paper", r.format(case=c))) for c in ("smooth", "rough")
+                for r in DESCENT_RUNS if os.path.isfile(os.path.join(ROOT, "docs", "paper", r.format(case=c), "platen.csv"))]
+        with open(os.path.join(ROOT, "docs", "paper", "descent.csv"), "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=list(rows[0]))
+            w.writeheader()
+            w.writerows(rows)
+        for r in rows:
+            print(", ".join(f"{k} {v}" for k, v in r.items()))
+        return
     for case in () if a.compare_only else a.case or ("smooth", "rough"):
         for v in a.run or sorted(VARIANTS):
             run_or_resume(case, v)
