@@ -20,7 +20,6 @@ import numpy as np
 
 from bench.speed_accuracy import _band_input
 from multiscale import analysis, report
-from multiscale.plots import read_csv
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 VARIANTS = {
@@ -86,8 +85,7 @@ def descent(folder):
     the steepest one whose slope is steeper than DESCENT_SLOPE. If its length in steps stays while its
     length in strain shrinks with the load step, the step does not resolve it (a vertical or
     snapping-back path under displacement control)."""
-    d = {k: np.asarray(v, dtype=float) for k, v in read_csv(os.path.join(ROOT, folder, "platen.csv")).items()}
-    e, s = d["axial_strain"], -d["platen_stress"]
+    e, s = analysis.platen_curve(os.path.join(ROOT, folder))
     h, drop = e[1] - e[0], np.diff(s)
     a = b = int(np.argmin(drop))
     while a > 0 and drop[a - 1] < DESCENT_SLOPE * h:
@@ -110,8 +108,8 @@ def main(argv=None):
                     "the committed platen.csv files (writes docs/paper/descent.csv)")
     a = ap.parse_args(argv)
     if a.descent:
-        rows = [descent(os.path.join("docs", "paper", r.format(case=c))) for c in ("smooth", "rough")
-                for r in DESCENT_RUNS if os.path.isfile(os.path.join(ROOT, "docs", "paper", r.format(case=c), "platen.csv"))]
+        folders = [os.path.join("docs", "paper", r.format(case=c)) for c in ("smooth", "rough") for r in DESCENT_RUNS]
+        rows = [descent(d) for d in folders if os.path.isfile(os.path.join(ROOT, d, "platen.csv"))]
         with open(os.path.join(ROOT, "docs", "paper", "descent.csv"), "w", newline="") as f:
             w = csv.DictWriter(f, fieldnames=list(rows[0]))
             w.writeheader()
