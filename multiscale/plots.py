@@ -38,11 +38,14 @@ def plot_element_test(csv_path, png_path):
     return png_path
 
 
-def plot_platen_curves(curves, png_path, title="Resultant normal stress on the loading platen"):
-    """Fig. 2: curves is a list of (label, axial strain array, stress array compression-positive, Pa)."""
+def plot_platen_curves(curves, png_path, title="Resultant normal stress on the loading platen", xlim=None):
+    """Fig. 2: curves is a list of (label, axial strain array, stress array compression-positive, Pa);
+    xlim: the strain range shown, in %."""
     fig, ax = plt.subplots(figsize=(6, 4.5))
     for label, e, s in curves:
-        ax.plot(100 * np.asarray(e), np.asarray(s) / 1e3, label=label)
+        ax.plot(100 * np.asarray(e), np.asarray(s) / 1e3, ".-" if xlim else "-", label=label, ms=3)
+    if xlim:
+        ax.set_xlim(*xlim)
     ax.set_xlabel("axial strain (%)")
     ax.set_ylabel("platen stress (kPa, compression positive)")
     ax.set_title(title)

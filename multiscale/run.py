@@ -50,6 +50,10 @@ def build_problem(case):
     from multiscale import fem
     problem = problems.build(case.problem)
     spec = case.problem
+    if case.newton.refine_drop > 0 and problem.response is None:
+        raise CaseError(f"newton.refine_drop must be 0 for this problem, got {case.newton.refine_drop:g}: it has no "
+                        "displacement-controlled resultant to watch (a footing under pressure control, or a mesh "
+                        "problem that moves no boundary)")
     if getattr(spec, "nx", 0) and not spec.mesh_file:
         check_memory(case, spec.nx * spec.ny, 4)
     if getattr(spec, "mesh_file", "") and not os.path.isfile(spec.mesh_file):

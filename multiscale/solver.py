@@ -238,6 +238,29 @@ def newton_step(model, material, increment, settings, on_iteration=None, step=0,
                   f"no convergence in {settings.max_iterations} iterations (residual {res:.3e})")
 
 
+def commit(model, material, state, result, h):
+    """Take the step newton_step accepted (load-parameter increment h): the material's trial,
+    the strains, the mesh and the load move on; State is what a checkpoint saves."""
+    material.commit()
+    state.residual = result.residual_vector
+    state.strain = state.strain + model.strain_increment()
+    state.last_du, state.last_h = model.du.x.array.copy(), h
+    model.move_mesh()
+    state.step += 1
+    state.load += h
+
+
+def shedding(problem, settings, records, increment):
+    """Whether the last step shed the problem's resultant (problem.response) by more than the
+    fraction newton.refine_drop per nominal increment of the load. Read from the records alone,
+    so that a resumed run decides as the first did."""
+    if not (settings.refine_drop > 0 and problem.response and len(records) >= 2):
+        return False
+    (before, now), name = (abs(float(r[problem.response])) for r in records[-2:]), problem.load_name
+    dload = records[-1][name] - records[-2][name]
+    return before > 0 and dload > 0 and (before - now) / before > settings.refine_drop * dload / increment
+
+
 # ---------------------------------------------------------------- the load program
 
 def run(problem, model, material, settings, increment, target=None, n_steps=None, state=None,
@@ -268,6 +291,10 @@ def run(problem, model, material, settings, increment, target=None, n_steps=None
             step = state.step + 1
             if checkpoint_dir is not None:  # stop before a write could be cut short
                 check_space(checkpoint_dir, bool(checkpoint_every) and step % checkpoint_every == 0)
+            if shedding(problem, settings, state.records, increment):
+                # the last step shed the resultant faster than newton.refine_drop: the drop is
+                # steeper than the nominal step resolves (docs/paper.md); the step then doubles back
+                state.step_size = min(state.step_size, settings.refine_factor * increment)
             h = state.step_size
             if target is not None:
                 h = min(h, target - state.load)
@@ -297,13 +324,7 @@ def run(problem, model, material, settings, increment, target=None, n_steps=None
                 log.warning("step %d: not in balance after %d iterations; its imbalance %.3g (under the cap %g) "
                             "is carried into the next step (newton.carry_imbalance)", step, result.iterations,
                             result.residual, settings.residual_cap)
-            material.commit()
-            state.residual = result.residual_vector
-            state.strain = state.strain + model.strain_increment()
-            state.last_du, state.last_h = model.du.x.array.copy(), h
-            model.move_mesh()
-            state.step = step
-            state.load += h
+            commit(model, material, state, result, h)
             # Grow back (by doubling, never beyond nominal) only after a step that needed no cut.
             state.step_size = h if cutbacks else min(2.0 * state.step_size, increment)
             record = dict(step=step, **{name: state.load}, **problem.record(model, result.stress, state.load),

@@ -313,3 +313,55 @@ def test_carried_imbalance_is_opt_in_flagged_and_capped(tmp_path):
     problem, model = build_problem(tight)
     with pytest.raises(solver.ConvergenceError):  # above the cap nothing is carried
         solver.run(problem, model, StiffTangent(model.n_points, 1e5), tight.newton, 1e-3, target=0.002)
+
+
+class Collapsing(Delegating):
+    """LinearElastic whose stress change from the initial state shrinks with every commit from the
+    ``at``-th on, to 70, 60, 50 and then 45 % of its size: a collapse that goes on at fixed strain."""
+
+    def __init__(self, n, p, at):
+        self.inner = LinearElastic(n, 1e8, 0.3, initial_stress=(-p, -p, 0.0))
+        self.s0, self.at, self.commits = np.array([-p, -p, 0.0]), at, 0
+        self.diagnostics = {}
+
+    def factor(self):
+        return (1.0, 0.7, 0.6, 0.5, 0.45)[min(max(0, self.commits - self.at + 1), 4)]
+
+    def evaluate(self, de):
+        s, D = self.inner.evaluate(de)
+        f = self.factor()
+        return self.s0 + f * (s - self.s0), f * D
+
+    def commit(self):
+        self.inner.commit()
+        self.commits += 1
+
+
+def test_refine_drop_takes_small_steps_while_the_resultant_falls_then_grows_back():
+    case = tiny("loading.target=0.008", "newton.refine_drop=0.025")
+
+    def increments(settings, **stop):
+        problem, model = build_problem(case)
+        material = Collapsing(model.n_points, 1e5, at=3)
+        state = None
+        if stop:  # a run stopped among the small steps and continued decides the same
+            state = solver.run(problem, model, material, settings, 1e-3, **stop)
+        state = solver.run(problem, model, material, settings, 1e-3, target=0.008, state=state)
+        load = [0.0] + [r["axial_strain"] for r in state.records]
+        return np.round(np.diff(load) / 1e-3, 9).tolist(), [-r["platen_stress"] for r in state.records]
+
+    steps, stress = increments(case.newton)
+    # steps 1-3 load; step 4 (the first weakened one) sheds, and so do the next three at 1/8 of
+    # the step while the strength falls; once a step sheds nothing the step doubles back
+    assert steps[:8] == [1, 1, 1, 1, 0.125, 0.125, 0.125, 0.125] and steps[8:11] == [0.25, 0.5, 1]
+    assert all(stress[i] < 0.97 * stress[i - 1] for i in range(3, 7)) and stress[7] > stress[6]
+    assert abs(sum(steps) - 8) < 1e-9
+    assert increments(case.newton, n_steps=6) == (steps, stress)
+    off = tiny("loading.target=0.008")
+    assert increments(off.newton)[0] == [1.0] * 8
+
+
+def test_refine_drop_needs_a_displacement_controlled_resultant():
+    with pytest.raises(cases.CaseError, match="newton.refine_drop must be 0"):
+        build_problem(cases.load(os.path.join(ROOT, "cases", "footing_elastic.toml"),
+                                 ["problem.control=pressure", "problem.surcharge=1e4", "newton.refine_drop=0.02"]))

@@ -16,6 +16,7 @@ class Problem(abc.ABC):
     record_file = "steps.csv"
     columns = ()         # this problem's record columns, after the load parameter
     free = ()            # named boundaries left traction-free on purpose
+    response = None      # the record column of the resultant a softening sheds (newton.refine_drop)
 
     def __init__(self, spec):
         self.spec = spec

@@ -15,6 +15,7 @@ class Biaxial(Problem):
     load_name = "axial_strain"
     record_file = "platen.csv"
     columns = ("platen_stress", "lateral_stress")
+    response = "platen_stress"
 
     def mesh(self):
         s = self.spec

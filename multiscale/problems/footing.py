@@ -24,6 +24,7 @@ class Footing(Problem):
     def __init__(self, spec):
         super().__init__(spec)
         self.load_name = "settlement_ratio" if spec.control == "displacement" else "net_pressure_ratio"
+        self.response = "load_per_length" if spec.control == "displacement" else None
 
     def mesh(self):
         return fem.read_mesh(self.spec.mesh_file)

@@ -17,6 +17,7 @@ class MeshProblem(Problem):
         self.free = spec.free
         self.moved = [d for d in spec.displacement if d.rate != 0.0]
         self.columns = tuple(f"force_{d.boundary}_{d.component}" for d in self.moved)
+        self.response = self.columns[0] if self.columns else None
 
     def mesh(self):
         return fem.read_mesh(self.spec.mesh_file)
