@@ -113,7 +113,7 @@ def load(problem, model, material, state, settings, n, nominal, log):
 
 
 COMMITTED = "docs/paper/descent"  # one folder per experiment, each with its hold.csv
-RUNS = ("docs/paper/smooth", "docs/paper/smooth-reference")
+RUNS = ("docs/paper/smooth", "docs/paper/smooth-reference", "docs/paper/smooth-refine")
 
 
 def figure(folder=COMMITTED, runs=RUNS):

@@ -28,19 +28,24 @@ VARIANTS = {
     "reference": ["loading.increment=5e-4", "newton.displacement_rtol=5e-3", "newton.carry_after=16",
                   "material.strain_rate=constant", "output.fields_every=0"],
     "k+1%": ["material.dem_steps_per_strain=1.01e5", "output.fields_every=0"],
+    # the fast settings with the drop as the band forms taken in steps of 1/8 (docs/paper.md, item 9)
+    "refine": ["newton.refine_drop=0.025"],
 }
 # where each run's small files (platen.csv, case.toml, run_summary.json) are committed; the band
 # columns come from the run's gauss.h5, which is not (rerun this bench to redo them)
 COMMITTED = {"biaxial-{case}": "docs/paper/{case}", "paper-{case}-reference": "docs/paper/{case}-reference",
              "paper-{case}-k+1%": "docs/paper/{case}-spread",
              "biaxial-{case}-constant": "docs/paper/{case}-constant",
-             "paper-{case}-constant-k+1%": "docs/paper/{case}-constant-spread"}
+             "paper-{case}-constant-k+1%": "docs/paper/{case}-constant-spread",
+             "paper-{case}-refine": "docs/paper/{case}-refine"}
 # (run, against) pairs by COMMITTED's keys
 PAIRS = [("biaxial-{case}", "paper-{case}-reference"), ("paper-{case}-k+1%", "paper-{case}-reference"),
          ("paper-{case}-k+1%", "biaxial-{case}"), ("biaxial-{case}-constant", "paper-{case}-reference"),
-         ("paper-{case}-constant-k+1%", "biaxial-{case}-constant"), ("biaxial-{case}", "biaxial-{case}-constant")]
+         ("paper-{case}-constant-k+1%", "biaxial-{case}-constant"), ("biaxial-{case}", "biaxial-{case}-constant"),
+         ("paper-{case}-refine", "paper-{case}-reference"), ("paper-{case}-refine", "biaxial-{case}")]
 COLUMNS = ["case", "run", "run_files", "against", "against_files", "steps", "wall_s", "dem_passes_per_step", "newton_iterations_mean",
-           "carried_steps", "residual_median_post_peak", "l2", "peak", "stress_at_10pc", "bands", "inclinations_deg"]
+           "carried_steps", "residual_median_post_peak", "l2", "peak", "stress_at_10pc", "bands", "inclinations_deg",
+           "dem_passes_per_nominal_step", "newton_iterations_per_nominal_step"]
 
 
 def run_or_resume(case, variant):
@@ -69,6 +74,8 @@ def compare(case, run, against):
     return {"case": case, "run": run, "run_files": files[run], "against": against, "against_files": files[against], "steps": len(curve[0]), "wall_s": round(r["wall_time_s"]),
             "dem_passes_per_step": round(r["dem_passes_per_step"], 2),
             "newton_iterations_mean": round(r["newton_iterations_mean"], 2), "carried_steps": r["carried_steps"],
+            "dem_passes_per_nominal_step": round(r["dem_passes_per_nominal_step"], 2),
+            "newton_iterations_per_nominal_step": round(r["newton_iterations_per_nominal_step"], 2),
             "residual_median_post_peak": f"{r['residual_median_post_peak']:.3g}", "l2": round(err["l2"], 4),
             "peak": round(err["peak"], 4), "stress_at_10pc": round(s10, 4),
             "bands": f"{len(bands)} vs {len(ref_bands)}",

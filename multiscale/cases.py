@@ -206,12 +206,14 @@ class Newton:
     # guess); "none": it starts from zero in the interior, and iteration 0 re-evaluates the
     # converged state, which measures the noise floor the residual criterion widens by
     predictor: str = field(_s("none", ("none", "previous")))
-    # A step that shed the problem's resultant (the platen stress, the footing load) by more than
-    # this fraction per nominal increment is followed by one of refine_factor x the increment,
-    # doubling back afterwards: the drop as a shear band forms is steeper than a nominal step
-    # resolves, at any step size (docs/paper.md); 0 = off
+    # A step that would shed the problem's resultant (the platen stress, the footing load) by more
+    # than this fraction per nominal increment is taken again, and the steps after it, in steps of
+    # refine_factor x the increment, doubling back once a step sheds less; every step below the
+    # nominal one is iterated to a residual under refine_residual, nothing carried: the drop as a
+    # shear band forms is steeper than a nominal step resolves (docs/paper.md, item 9); 0 = off
     refine_drop: float = field(_f(0.0, lo=0, hi=1))
     refine_factor: float = field(_f(0.125, lo=0, hi=1, lo_open=True))
+    refine_residual: float = field(_f(3e-2, lo=0, lo_open=True))
 
 
 @dataclasses.dataclass(frozen=True)

@@ -55,6 +55,8 @@ def run_record(run_dir, n_points):
     s = -rec["platen_stress"]
     peak = int(np.argmax(s))
     passes = dem_passes(run_dir, n_points, rec["dem_steps_total"])
+    # a run with smaller steps somewhere (cut-backs, newton.refine_drop) is counted per nominal step too
+    nominal = float(rec["axial_strain"][-1]) / cases.load(os.path.join(run_dir, "case.toml")).loading.increment
     path = os.path.join(run_dir, "run_summary.json")
     extra = json.load(open(path)) if os.path.isfile(path) else {}
     segs = extra.get("segments", [])
@@ -62,6 +64,8 @@ def run_record(run_dir, n_points):
         "wall_time_s": float(np.sum(rec["wall_time_s"])), "dem_steps_total": int(np.sum(rec["dem_steps_total"])),
         "dem_passes_per_step": float(np.mean(passes)), "dem_passes_per_step_max": float(np.max(passes)),
         "newton_iterations_mean": float(np.mean(rec["newton_iterations"])),
+        "dem_passes_per_nominal_step": float(np.sum(passes)) / nominal,
+        "newton_iterations_per_nominal_step": float(np.sum(rec["newton_iterations"])) / nominal,
         "newton_iterations_pre_peak": float(np.mean(rec["newton_iterations"][:peak + 1])),
         "newton_iterations_post_peak": float(np.mean(rec["newton_iterations"][peak + 1:])) if peak + 1 < len(s) else 0.0,
         "newton_iterations_max": int(np.max(rec["newton_iterations"])),

@@ -250,15 +250,43 @@ def commit(model, material, state, result, h):
     state.load += h
 
 
+def _shed(problem, settings, before, now, dload, increment):
+    before, now = abs(float(before)), abs(float(now))
+    return before > 0 and dload > 0 and (before - now) / before > settings.refine_drop * dload / increment
+
+
 def shedding(problem, settings, records, increment):
     """Whether the last step shed the problem's resultant (problem.response) by more than the
     fraction newton.refine_drop per nominal increment of the load. Read from the records alone,
     so that a resumed run decides as the first did."""
     if not (settings.refine_drop > 0 and problem.response and len(records) >= 2):
         return False
-    (before, now), name = (abs(float(r[problem.response])) for r in records[-2:]), problem.load_name
-    dload = records[-1][name] - records[-2][name]
-    return before > 0 and dload > 0 and (before - now) / before > settings.refine_drop * dload / increment
+    name = problem.load_name
+    return _shed(problem, settings, records[-2][problem.response], records[-1][problem.response],
+                 records[-1][name] - records[-2][name], increment)
+
+
+def sheds(problem, settings, state, model, result, h, increment):
+    """Whether the step newton_step just accepted (h, not yet committed) sheds the resultant by more
+    than newton.refine_drop per nominal increment, against the last converged step."""
+    if not (settings.refine_drop > 0 and problem.response and state.records):
+        return False
+    now = problem.record(model, result.stress, state.load + h)[problem.response]
+    return _shed(problem, settings, state.records[-1][problem.response], now, h, increment)
+
+
+def balanced(settings):
+    """With newton.refine_drop, a step smaller than the nominal one is iterated to balance: its
+    residual under refine_residual (or the case's residual criterion, if stricter), nothing carried. The displacement criterion measures the
+    correction against a nominal step's displacement, so an eighth of a step would pass it with
+    no iteration at all, and the drop it is there to resolve would not move."""
+    if not settings.refine_drop > 0:
+        return settings
+    cap = settings.refine_residual
+    if settings.criterion == "residual":  # balanced already: never looser than the case asks
+        return dataclasses.replace(settings, residual_cap=min(settings.residual_cap, cap), carry_imbalance=False)
+    return dataclasses.replace(settings, criterion="residual", residual_rtol=cap, residual_cap=cap,
+                               carry_imbalance=False)
 
 
 # ---------------------------------------------------------------- the load program
@@ -303,9 +331,17 @@ def run(problem, model, material, settings, increment, target=None, n_steps=None
                 guess = None
                 if settings.predictor == "previous" and state.last_du is not None and state.last_h > 0:
                     guess = state.last_du * (h / state.last_h)
-                result = newton_step(model, material, h, settings, on_iteration, step, cutbacks, nominal=increment,
+                result = newton_step(model, material, h, settings if h > 0.99 * increment else balanced(settings),
+                                     on_iteration, step, cutbacks, nominal=increment,
                                      previous=state.residual, load=state.load, predictor=guess)
                 dem_steps += result.dem_steps
+                fine = settings.refine_factor * increment
+                if result.converged and h > 1.001 * fine and sheds(problem, settings, state, model, result, h, increment):
+                    # faster than newton.refine_drop: taken again from the start in small steps
+                    log.info("step %d: the step of %.3g sheds %s faster than newton.refine_drop allows; taken again "
+                             "in steps of %.3g", step, h, problem.response, fine)
+                    h = state.step_size = fine
+                    continue
                 if result.converged:
                     break
                 if cutbacks >= settings.max_cutbacks or result.fatal:

@@ -1,5 +1,6 @@
 """Load stepping: resume equals an uninterrupted run; failed steps are cut back, logged, never accepted."""
 import csv
+import dataclasses
 import json
 import os
 import shutil
@@ -351,9 +352,9 @@ def test_refine_drop_takes_small_steps_while_the_resultant_falls_then_grows_back
         return np.round(np.diff(load) / 1e-3, 9).tolist(), [-r["platen_stress"] for r in state.records]
 
     steps, stress = increments(case.newton)
-    # steps 1-3 load; step 4 (the first weakened one) sheds, and so do the next three at 1/8 of
-    # the step while the strength falls; once a step sheds nothing the step doubles back
-    assert steps[:8] == [1, 1, 1, 1, 0.125, 0.125, 0.125, 0.125] and steps[8:11] == [0.25, 0.5, 1]
+    # steps 1-3 load; step 4, the first weakened one, sheds: it is taken again at 1/8 of the step,
+    # and so are the next ones while the strength falls; once a step sheds nothing it doubles back
+    assert steps[:8] == [1, 1, 1] + [0.125] * 5 and steps[8:11] == [0.25, 0.5, 1]
     assert all(stress[i] < 0.97 * stress[i - 1] for i in range(3, 7)) and stress[7] > stress[6]
     assert abs(sum(steps) - 8) < 1e-9
     assert increments(case.newton, n_steps=6) == (steps, stress)
@@ -365,3 +366,12 @@ def test_refine_drop_needs_a_displacement_controlled_resultant():
     with pytest.raises(cases.CaseError, match="newton.refine_drop must be 0"):
         build_problem(cases.load(os.path.join(ROOT, "cases", "footing_elastic.toml"),
                                  ["problem.control=pressure", "problem.surcharge=1e4", "newton.refine_drop=0.02"]))
+
+
+def test_refined_steps_are_iterated_to_balance():
+    paper = cases.load(os.path.join(ROOT, "cases", "biaxial_smooth.toml"), ["newton.refine_drop=0.025"]).newton
+    b = solver.balanced(paper)  # the displacement criterion would pass an eighth of a step at once
+    assert (b.criterion, b.residual_rtol, b.residual_cap, b.carry_imbalance) == ("residual", 0.03, 0.03, False)
+    strict = tiny("newton.refine_drop=0.025", "newton.residual_cap=0.01").newton
+    assert solver.balanced(strict) == dataclasses.replace(strict, carry_imbalance=False)
+    assert solver.balanced(tiny().newton) == tiny().newton  # off: the case's own settings
