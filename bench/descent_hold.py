@@ -10,7 +10,19 @@ From a run's last checkpoint (just before the drop) two experiments, each from t
   state past the turning point at any cut-back; if it is a softening the quasi-static DEM can follow,
   the balanced steps trace it.
 
-    python -m bench.descent_hold runs/hold/smooth-base --holds 8 --load-steps 12 --out docs/paper/hold
+The committed experiments (docs/paper/descent/, each hold.csv copied from its run folder):
+    python -m multiscale run cases/biaxial_smooth.toml --workers 2 --set loading.target=0.026 \
+        --set output.fields_every=0 --out runs/hold/smooth-base
+    python -m bench.descent_hold runs/hold/smooth-base --holds 8 --load-steps 14 --out runs/hold/smooth-tol1e-2
+    python -m bench.descent_hold runs/hold/smooth-base --holds 0 --load-steps 40 --increment 1.25e-4 \
+        --tolerance 3e-2 --out runs/hold/smooth-tol3e-2-h1.25e-4      (and 56 steps of 6.25e-5)
+    python -m bench.descent_hold runs/hold/smooth-base --holds 0 --load-steps 6 --increment 1.25e-4 \
+        --tolerance 3e-2 --out runs/hold/mid --save
+    python -m bench.descent_hold runs/hold/mid --holds 12 --load-steps 0 --increment 1.25e-4 --tolerance 3e-2 \
+        --out runs/hold/mid-hold
+    python -m bench.descent_hold runs/hold/smooth-base --holds 6 --load-steps 0 --tolerance 3e-2 \
+        --min-dem-steps 500 --out runs/hold/long-hold-2.6      (stopped after 2 holds; hold.csv from its log)
+    python -m bench.descent_hold --figure
 """
 import argparse
 import csv
@@ -23,6 +35,7 @@ import time
 import numpy as np
 
 from multiscale import cases, checkpoint, run, solver
+from multiscale.tensors import shear_strain
 
 HOLD = 1e-12  # the load-parameter increment of a hold step: the platen stays (to 1e-16 of the height)
 FIELDS = ["experiment", "step", "axial_strain", "platen_kpa", "converged", "iterations", "cutbacks", "residual",
@@ -56,15 +69,10 @@ class Counting:
         return self.material.rollback()
 
 
-def shear(strain):
-    """Largest engineering shear strain of Mandel 2D strains (n, 3)."""
-    return np.hypot(strain[:, 0] - strain[:, 1], np.sqrt(2.0) * strain[:, 2])
-
-
 def row(experiment, problem, model, material, state, result, strain_before, nominal, t0, cutbacks=0, platen=None):
     if platen is None:
         platen = problem.record(model, result.stress, state.load)["platen_stress"] if result.converged else np.nan
-    gamma = shear(state.strain) - shear(strain_before)
+    gamma = shear_strain(state.strain) - shear_strain(strain_before)
     steps = material.steps if material.steps.size else np.zeros(model.n_points)
     unbalanced = (material.diagnostics or {}).get("unbalanced")
     return {"experiment": experiment, "step": state.step, "axial_strain": round(state.load, 9),
