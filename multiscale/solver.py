@@ -250,7 +250,7 @@ def commit(model, material, state, result, h):
     state.load += h
 
 
-def _shed(problem, settings, before, now, dload, increment):
+def _shed(settings, before, now, dload, increment):
     before, now = abs(float(before)), abs(float(now))
     return before > 0 and dload > 0 and (before - now) / before > settings.refine_drop * dload / increment
 
@@ -262,7 +262,7 @@ def shedding(problem, settings, records, increment):
     if not (settings.refine_drop > 0 and problem.response and len(records) >= 2):
         return False
     name = problem.load_name
-    return _shed(problem, settings, records[-2][problem.response], records[-1][problem.response],
+    return _shed(settings, records[-2][problem.response], records[-1][problem.response],
                  records[-1][name] - records[-2][name], increment)
 
 
@@ -272,14 +272,15 @@ def sheds(problem, settings, state, model, result, h, increment):
     if not (settings.refine_drop > 0 and problem.response and state.records):
         return False
     now = problem.record(model, result.stress, state.load + h)[problem.response]
-    return _shed(problem, settings, state.records[-1][problem.response], now, h, increment)
+    return _shed(settings, state.records[-1][problem.response], now, h, increment)
 
 
 def balanced(settings):
     """With newton.refine_drop, a step smaller than the nominal one is iterated to balance: its
-    residual under refine_residual (or the case's residual criterion, if stricter), nothing carried. The displacement criterion measures the
-    correction against a nominal step's displacement, so an eighth of a step would pass it with
-    no iteration at all, and the drop it is there to resolve would not move."""
+    residual under refine_residual (or the case's residual criterion, if stricter), nothing
+    carried. The displacement criterion measures the correction against a nominal step's
+    displacement, so an eighth of a step would pass it with no iteration at all, and the drop it
+    is there to resolve would not move."""
     if not settings.refine_drop > 0:
         return settings
     cap = settings.refine_residual
