@@ -70,7 +70,10 @@ def same_as_undisturbed(full, part, every=2):
     if step % every == 0:
         return same_history(full, part)
     a, b = rows(full / "platen.csv"), rows(part / "platen.csv")
-    assert len(a) == len(b)
+    end = float(a[-1]["axial_strain"])
+    assert len(b) > step and abs(float(b[-1]["axial_strain"]) - end) < 1e-9 * end  # on to the same end
+    # past a round-off difference the two may not even take the same steps (one cuts back where
+    # the other need not), so only the rows before the resume are compared
     for x, y in zip(a[:step], b[:step]):
         x.pop("wall_time_s"), y.pop("wall_time_s")
         assert x == y
