@@ -27,11 +27,19 @@ VARIANTS = {
     "predictor_pstep": RELAX + STEP_TANGENT,
     # inertial: each RVE's DEM steps per unit strain by its mean stress (material.strain_rate)
     "inertial": RELAX + ["material.strain_rate=inertial"],
+    "inertial_again": RELAX + ["material.strain_rate=inertial"],  # the same run on today's code and machine
     # the chaotic spread: k 1 % higher, a change with no physical meaning
     "predictor_k+1%": RELAX + ["material.dem_steps_per_strain=1.01e5"],
     "inertial_k+1%": RELAX + ["material.strain_rate=inertial", "material.dem_steps_per_strain=1.01e5"],
     # the inertial rate with k = 7e4 at p0: I = 7e-4 instead of 5e-4, still under 1e-3
     "inertial_k7e4": RELAX + ["material.strain_rate=inertial", "material.dem_steps_per_strain=7e4"],
+    # longer Newton corrections: min_dem_steps strained steps (+1 at rest) instead of 2
+    "inertial_corr5": RELAX + ["material.strain_rate=inertial", "material.min_dem_steps=5"],
+    "inertial_corr10": RELAX + ["material.strain_rate=inertial", "material.min_dem_steps=10"],
+    # an iterate under residual_rtol (1e-2) is taken even while its correction still moves it
+    "inertial_in_balance": RELAX + ["material.strain_rate=inertial", "newton.accept_in_balance=true"],
+    "inertial_in_balance_k+1%": RELAX + ["material.strain_rate=inertial", "newton.accept_in_balance=true",
+                                         "material.dem_steps_per_strain=1.01e5"],
     "predictor_pstep_residual": RELAX + STEP_TANGENT + ["newton.criterion=residual", "newton.residual_cap=0.1"],
     "reference": ["material.trial_mode=rollback", "material.tangent=perturbation", "loading.increment=5e-4",
                   "newton.displacement_rtol=5e-3", "newton.carry_after=16"],

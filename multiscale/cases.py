@@ -188,6 +188,10 @@ class Newton:
     # with carry_imbalance: carry from this iteration on (0 = only after max_iterations)
     carry_after: int = field(_i(0, lo=0))
     displacement_rtol: float = field(_f(1e-2, lo=0, lo_open=True))
+    # opt-in: also accept an iterate whose residual is under residual_rtol while its correction still
+    # moves it: it is in balance, and past that the corrections chase the DEM's noise along soft
+    # directions (docs/speed_accuracy.md, section 4)
+    accept_in_balance: bool = field(_b(False))
     # "residual": in balance (residual tolerance above) and the correction under displacement_rtol;
     # "displacement": the correction alone, as in Guo & Zhao's code, with the residual under
     # residual_cap (past the peak the DEM's own scatter keeps it above residual_rtol)

@@ -101,13 +101,16 @@ def accepts(settings, it, residual, du_rel, floor, carry_from):
     residual below residual_rtol, raised to noise_factor x the noise floor, never above
     residual_cap. "displacement" (the paper's criterion): the iterate no longer moves and its
     residual, the DEM's chaotic response to tiny strain changes, is under residual_cap.
+    accept_in_balance (opt-in): an iterate under residual_rtol itself is balanced however much the
+    correction would still move it.
     carried (opt-in, as in the original code past the peak): from iteration carry_after on, an
     iterate under the cap is taken and flagged; iterating on beyond that (rather than cutting
     back) lets an RVE collapse that the committed state holds play out."""
     tolerance = min(max(settings.residual_rtol, settings.noise_factor * floor), settings.residual_cap)
     moved_little = du_rel < settings.displacement_rtol
     limit = settings.residual_cap if settings.criterion == "displacement" else tolerance
-    balanced = it > 0 and moved_little and residual < limit
+    balanced = it > 0 and ((moved_little and residual < limit)
+                           or (settings.accept_in_balance and residual < settings.residual_rtol))
     carried = (not balanced and settings.carry_imbalance and it >= carry_from - 1
                and residual < settings.residual_cap)
     return balanced, carried

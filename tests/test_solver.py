@@ -293,6 +293,31 @@ def test_displacement_criterion_accepts_a_still_iterate_under_the_cap_only():
     assert all(1e-12 < r["residual"] < 0.5 and r["carried"] == 0 for r in records)
 
 
+def test_accept_in_balance_takes_an_iterate_under_residual_rtol_that_still_moves():
+    """newton.accept_in_balance: an iterate whose residual is under residual_rtol is taken though its
+    correction is above displacement_rtol (here out of reach); off, the same run cannot converge."""
+    n = solver.NewtonSettings(criterion="displacement", residual_rtol=1e-2, displacement_rtol=1e-2, residual_cap=0.1)
+    on = dataclasses.replace(n, accept_in_balance=True)
+    assert not solver.accepts(n, 1, 5e-3, 0.5, 0.0, 30)[0] and solver.accepts(on, 1, 5e-3, 0.5, 0.0, 30)[0]
+    assert not solver.accepts(on, 1, 2e-2, 0.5, 0.0, 30)[0]  # not in balance: the correction must be small
+    assert not solver.accepts(on, 0, 5e-3, 0.5, 0.0, 30)[0]  # iteration 0 is the state before the load moved
+    base = ("loading.target=0.002", "newton.acceleration=none", "newton.residual_rtol=1e-3",
+            "newton.displacement_rtol=1e-12", "newton.max_iterations=15", "newton.max_cutbacks=0",
+            "newton.criterion=displacement", "newton.residual_cap=0.5")
+    results = {}
+    for flag in ("false", "true"):
+        case = tiny(*base, f"newton.accept_in_balance={flag}")
+        problem, model = build_problem(case)
+        try:
+            results[flag] = solver.run(problem, model, StiffTangent(model.n_points, 1e5), case.newton, 1e-3,
+                                       target=0.002).records
+        except solver.ConvergenceError:
+            results[flag] = None
+    assert results["false"] is None
+    assert [r["step"] for r in results["true"]] == [1, 2]
+    assert all(r["residual"] < 1e-3 and r["carried"] == 0 and r["newton_iterations"] < 15 for r in results["true"])
+
+
 def test_carried_imbalance_is_opt_in_flagged_and_capped(tmp_path):
     base = ("loading.target=0.002", "newton.acceleration=none", "newton.residual_rtol=1e-9",
             "newton.displacement_rtol=1e-9", "newton.max_iterations=3", "newton.max_cutbacks=0")
