@@ -81,6 +81,11 @@ def run_record(run_dir, n_points):
         names = {"run": "run_seconds", "waiting_for_rve_trials": "wall_seconds", "commits": "commit_seconds",
                  "output": "output_seconds", "dem_stepping_summed_over_workers": "dem_seconds"}
         out["time_split_s"] = {n: round(sum(g.get(k, 0.0) for g in segs), 1) for n, k in names.items()}
+        # the machine's own speed (hosts differ by up to 2 x for the same work): wall times from
+        # different machines compare only through this
+        dem_s = sum(g.get("dem_seconds", 0.0) for g in segs)
+        if dem_s > 0 and out["dem_steps_total"] > 0:
+            out["dem_ms_per_step"] = round(1e3 * dem_s / out["dem_steps_total"], 4)
     return out
 
 
