@@ -40,6 +40,8 @@ VARIANTS = {
     "inertial_in_balance": RELAX + ["material.strain_rate=inertial", "newton.accept_in_balance=true"],
     "inertial_in_balance_k+1%": RELAX + ["material.strain_rate=inertial", "newton.accept_in_balance=true",
                                          "material.dem_steps_per_strain=1.01e5"],
+    # plain Newton corrections: Aitken's factor fitted on noisy residuals before the peak
+    "inertial_plain": RELAX + ["material.strain_rate=inertial", "newton.acceleration=none"],
     "predictor_pstep_residual": RELAX + STEP_TANGENT + ["newton.criterion=residual", "newton.residual_cap=0.1"],
     "reference": ["material.trial_mode=rollback", "material.tangent=perturbation", "loading.increment=5e-4",
                   "newton.displacement_rtol=5e-3", "newton.carry_after=16"],

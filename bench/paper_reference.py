@@ -30,6 +30,9 @@ VARIANTS = {
     "k+1%": ["material.dem_steps_per_strain=1.01e5", "output.fields_every=0"],
     # the fast settings with the drop as the band forms taken in steps of 1/8 (docs/paper.md, item 9)
     "refine": ["newton.refine_drop=0.025"],
+    # the reference's two changes that could move the band's onset, each alone, to 4 % (--onset)
+    "tolerance": ["newton.displacement_rtol=5e-3", "loading.target=0.04", "output.fields_every=0"],
+    "half-step": ["loading.increment=5e-4", "loading.target=0.04", "output.fields_every=0"],
 }
 # where each run's small files (platen.csv, case.toml, run_summary.json) are committed; the band
 # columns come from the run's gauss.h5, which is not (rerun this bench to redo them)
@@ -37,7 +40,9 @@ COMMITTED = {"biaxial-{case}": "docs/paper/{case}", "paper-{case}-reference": "d
              "paper-{case}-k+1%": "docs/paper/{case}-spread",
              "biaxial-{case}-constant": "docs/paper/{case}-constant",
              "paper-{case}-constant-k+1%": "docs/paper/{case}-constant-spread",
-             "paper-{case}-refine": "docs/paper/{case}-refine"}
+             "paper-{case}-refine": "docs/paper/{case}-refine",
+             "paper-{case}-tolerance": "docs/paper/{case}-tolerance",
+             "paper-{case}-half-step": "docs/paper/{case}-half-step"}
 # (run, against) pairs by COMMITTED's keys
 PAIRS = [("biaxial-{case}", "paper-{case}-reference"), ("paper-{case}-k+1%", "paper-{case}-reference"),
          ("paper-{case}-k+1%", "biaxial-{case}"), ("biaxial-{case}-constant", "paper-{case}-reference"),
@@ -105,6 +110,36 @@ def descent(folder):
             "steepest_kpa_per_step": round(drop.min() / 1e3, 1)}
 
 
+ONSET_RUNS = ["{case}", "{case}-spread", "{case}-constant", "{case}-constant-spread", "{case}-tolerance",
+              "{case}-half-step", "{case}-refine", "{case}-reference"]
+ONSET_AT = (0.015, 0.0175, 0.02, 0.0225, 0.025, 0.0275, 0.03, 0.035, 0.04)
+
+
+def onset(folder):
+    """Where the band sets in, from a committed platen.csv: the peak, the first strain past it at
+    which the platen stress is under 90 % of the peak (linear between steps), the stress at ONSET_AT."""
+    e, s = analysis.platen_curve(os.path.join(ROOT, folder))
+    p = int(np.argmax(s))
+    below = np.flatnonzero(s[p:] < 0.9 * s[p])
+    at90 = np.nan
+    if below.size:
+        j = p + int(below[0])
+        at90 = float(np.interp(0.9 * s[p], [s[j], s[j - 1]], [e[j], e[j - 1]]))
+    row = {"files": folder, "load_step": round(e[1] - e[0], 6), "peak_kpa": round(s[p] / 1e3, 1),
+           "peak_strain": round(e[p], 5), "strain_at_90pc_of_peak": round(at90, 5)}
+    row.update({f"kpa_at_{x * 100:g}pc": round(float(np.interp(x, e, s)) / 1e3, 1) for x in ONSET_AT})
+    return row
+
+
+def write_rows(path, rows):
+    with open(os.path.join(ROOT, path), "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    for r in rows:
+        print(", ".join(f"{k} {v}" for k, v in r.items()))
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--case", action="append", choices=("smooth", "rough"), help="default: both")
@@ -113,17 +148,16 @@ def main(argv=None):
     ap.add_argument("--compare-only", action="store_true", help="run nothing: compare the runs there are")
     ap.add_argument("--descent", action="store_true", help="run nothing: measure the drop as the band forms in "
                     "the committed platen.csv files (writes docs/paper/descent.csv)")
+    ap.add_argument("--onset", action="store_true", help="run nothing: where the band sets in, in the committed "
+                    "platen.csv files (writes docs/paper/onset.csv)")
     a = ap.parse_args(argv)
-    if a.descent:
-        folders = [os.path.join("docs", "paper", r.format(case=c)) for c in ("smooth", "rough") for r in DESCENT_RUNS]
-        rows = [descent(d) for d in folders if os.path.isfile(os.path.join(ROOT, d, "platen.csv"))]
-        with open(os.path.join(ROOT, "docs", "paper", "descent.csv"), "w", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=list(rows[0]))
-            w.writeheader()
-            w.writerows(rows)
-        for r in rows:
-            print(", ".join(f"{k} {v}" for k, v in r.items()))
-        return
+    for flag, runs, measure, name in ((a.descent, DESCENT_RUNS, descent, "descent.csv"),
+                                      (a.onset, ONSET_RUNS, onset, "onset.csv")):
+        if flag:
+            folders = [os.path.join("docs", "paper", r.format(case=c)) for c in ("smooth", "rough") for r in runs]
+            write_rows(os.path.join("docs", "paper", name),
+                       [measure(d) for d in folders if os.path.isfile(os.path.join(ROOT, d, "platen.csv"))])
+            return
     for case in () if a.compare_only else a.case or ("smooth", "rough"):
         for v in a.run or sorted(VARIANTS):
             run_or_resume(case, v)
@@ -134,10 +168,7 @@ def main(argv=None):
             if all(os.path.isfile(os.path.join(ROOT, d, "platen.csv")) for d in (run, against)):
                 rows.append(compare(case, run, against))
                 print(", ".join(f"{k} {rows[-1][k]}" for k in COLUMNS))
-    with open(os.path.join(ROOT, a.csv), "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=COLUMNS)
-        w.writeheader()
-        w.writerows(rows)
+    write_rows(a.csv, rows)
 
 
 if __name__ == "__main__":
