@@ -19,7 +19,7 @@ import sys
 import numpy as np
 
 from bench.speed_accuracy import _band_input
-from multiscale import analysis, report
+from multiscale import analysis, cases, plots, report
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 VARIANTS = {
@@ -30,7 +30,8 @@ VARIANTS = {
     "k+1%": ["material.dem_steps_per_strain=1.01e5", "output.fields_every=0"],
     # the fast settings with the drop as the band forms taken in steps of 1/8 (docs/paper.md, item 9)
     "refine": ["newton.refine_drop=0.025"],
-    # the reference's two changes that could move the band's onset, each alone, to 4 % (--onset)
+    # the reference's two changes that could move the band's onset, each alone, to 4 % (--onset; the
+    # smooth half-step run was then resumed to 10 % with --set loading.target=0.1: docs/paper.md)
     "tolerance": ["newton.displacement_rtol=5e-3", "loading.target=0.04", "output.fields_every=0"],
     "half-step": ["loading.increment=5e-4", "loading.target=0.04", "output.fields_every=0"],
 }
@@ -47,7 +48,8 @@ COMMITTED = {"biaxial-{case}": "docs/paper/{case}", "paper-{case}-reference": "d
 PAIRS = [("biaxial-{case}", "paper-{case}-reference"), ("paper-{case}-k+1%", "paper-{case}-reference"),
          ("paper-{case}-k+1%", "biaxial-{case}"), ("biaxial-{case}-constant", "paper-{case}-reference"),
          ("paper-{case}-constant-k+1%", "biaxial-{case}-constant"), ("biaxial-{case}", "biaxial-{case}-constant"),
-         ("paper-{case}-refine", "paper-{case}-reference"), ("paper-{case}-refine", "biaxial-{case}")]
+         ("paper-{case}-refine", "paper-{case}-reference"), ("paper-{case}-refine", "biaxial-{case}"),
+         ("paper-{case}-half-step", "paper-{case}-reference"), ("paper-{case}-half-step", "biaxial-{case}")]
 COLUMNS = ["case", "run", "run_files", "against", "against_files", "steps", "wall_s", "dem_passes_per_step", "newton_iterations_mean",
            "carried_steps", "residual_median_post_peak", "l2", "peak", "stress_at_10pc", "bands", "inclinations_deg",
            "dem_passes_per_nominal_step", "newton_iterations_per_nominal_step"]
@@ -73,6 +75,8 @@ def describe(folder):
 
 def compare(case, run, against):
     (curve, bands, r), (ref, ref_bands, _) = describe(run), describe(against)
+    if curve[0][-1] < ref[0][-1] - 1e-9:
+        return None  # not (yet) run as far: a half-step run stopped at 4 % has no stress at 10 %
     err = analysis.curve_errors(ref, curve)
     s10 = float(np.interp(0.1, *curve)) / float(np.interp(0.1, *ref)) - 1
     files = {os.path.join("runs", k.format(case=case)): v.format(case=case) for k, v in COMMITTED.items()}
@@ -115,10 +119,19 @@ ONSET_RUNS = ["{case}", "{case}-spread", "{case}-constant", "{case}-constant-spr
 ONSET_AT = (0.015, 0.0175, 0.02, 0.0225, 0.025, 0.0275, 0.03, 0.035, 0.04)
 
 
-def onset(folder):
+def _up_to(curve, strain):
+    e, s = curve
+    keep = e <= strain + 1e-12
+    return e[keep], s[keep]
+
+
+def onset(folder, upto=0.04):
     """Where the band sets in, from a committed platen.csv: the peak, the first strain past it at
-    which the platen stress is under 90 % of the peak (linear between steps), the stress at ONSET_AT."""
+    which the platen stress is under 90 % of the peak (linear between steps), the stress at ONSET_AT,
+    and the relative L2 distance over 0-4 % from the case's reference (docs/paper/<case>-reference)."""
     e, s = analysis.platen_curve(os.path.join(ROOT, folder))
+    case = os.path.basename(folder).split("-")[0]
+    ref = analysis.platen_curve(os.path.join(ROOT, os.path.dirname(folder), f"{case}-reference"))
     p = int(np.argmax(s))
     below = np.flatnonzero(s[p:] < 0.9 * s[p])
     at90 = np.nan
@@ -128,12 +141,22 @@ def onset(folder):
     row = {"files": folder, "load_step": round(e[1] - e[0], 6), "peak_kpa": round(s[p] / 1e3, 1),
            "peak_strain": round(e[p], 5), "strain_at_90pc_of_peak": round(at90, 5)}
     row.update({f"kpa_at_{x * 100:g}pc": round(float(np.interp(x, e, s)) / 1e3, 1) for x in ONSET_AT})
+    err = analysis.curve_errors(_up_to(ref, upto), _up_to((e, s), upto))
+    row[f"l2_to_{upto * 100:g}pc_vs_reference"] = round(err["l2"], 4)
+    # the cost to there per 1e-3 of strain, a pass being every RVE through k * 1e-3 + 1 DEM steps
+    rec = plots.read_csv(os.path.join(ROOT, folder, "platen.csv"))
+    case_file = cases.load(os.path.join(ROOT, folder, "case.toml"))
+    n_points = 4 * case_file.problem.nx * case_file.problem.ny  # 2 x 2 Gauss points per element
+    pass_steps = n_points * (case_file.material.dem_steps_per_strain * 1e-3 + 1)
+    keep, per = rec["axial_strain"] <= upto + 1e-12, upto / 1e-3
+    row[f"dem_passes_per_1e-3_to_{upto * 100:g}pc"] = round(float(rec["dem_steps_total"][keep].sum()) / pass_steps / per, 3)
+    row[f"newton_iterations_per_1e-3_to_{upto * 100:g}pc"] = round(float(rec["newton_iterations"][keep].sum()) / per, 2)
     return row
 
 
-def write_rows(path, rows):
+def write_rows(path, rows, columns=None):
     with open(os.path.join(ROOT, path), "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w = csv.DictWriter(f, fieldnames=columns or list(rows[0]))
         w.writeheader()
         w.writerows(rows)
     for r in rows:
@@ -166,9 +189,10 @@ def main(argv=None):
         for pair in PAIRS:
             run, against = (os.path.join("runs", k.format(case=case)) for k in pair)
             if all(os.path.isfile(os.path.join(ROOT, d, "platen.csv")) for d in (run, against)):
-                rows.append(compare(case, run, against))
-                print(", ".join(f"{k} {rows[-1][k]}" for k in COLUMNS))
-    write_rows(a.csv, rows)
+                row = compare(case, run, against)
+                if row is not None:
+                    rows.append(row)
+    write_rows(a.csv, rows, COLUMNS)
 
 
 if __name__ == "__main__":
