@@ -145,11 +145,11 @@ def onset(folder, upto=0.04):
     row[f"l2_to_{upto * 100:g}pc_vs_reference"] = round(err["l2"], 4)
     # the cost to there per 1e-3 of strain, a pass being every RVE through k * 1e-3 + 1 DEM steps
     rec = plots.read_csv(os.path.join(ROOT, folder, "platen.csv"))
-    case_file = cases.load(os.path.join(ROOT, folder, "case.toml"))
-    n_points = 4 * case_file.problem.nx * case_file.problem.ny  # 2 x 2 Gauss points per element
-    pass_steps = n_points * (case_file.material.dem_steps_per_strain * 1e-3 + 1)
+    problem = cases.load(os.path.join(ROOT, folder, "case.toml")).problem
+    n_points = 4 * problem.nx * problem.ny  # 2 x 2 Gauss points per element
     keep, per = rec["axial_strain"] <= upto + 1e-12, upto / 1e-3
-    row[f"dem_passes_per_1e-3_to_{upto * 100:g}pc"] = round(float(rec["dem_steps_total"][keep].sum()) / pass_steps / per, 3)
+    passes = report.dem_passes(os.path.join(ROOT, folder), n_points, rec["dem_steps_total"][keep].sum(), 1e-3)
+    row[f"dem_passes_per_1e-3_to_{upto * 100:g}pc"] = round(float(passes) / per, 3)
     row[f"newton_iterations_per_1e-3_to_{upto * 100:g}pc"] = round(float(rec["newton_iterations"][keep].sum()) / per, 2)
     return row
 

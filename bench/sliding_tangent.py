@@ -21,29 +21,16 @@ import numpy as np
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "yade_scripts"))
 import dem  # noqa: E402
 
+O = dem.O
+
 COLUMNS = ["axial_strain", "stress_xx_kpa", "stress_yy_kpa", "contacts", "sliding_fraction", "tangent_difference",
            "response_yy_mpa", "yade_tangent_yy_mpa", "sliding_tangent_yy_mpa", "contact_loop_ms"]
 
 
-def contacts():
-    """Per real contact: normal, branch, kn, ks, normal force, |shear force|, tan(phi)."""
-    h = O.cell.hSize
-    out = []
-    for i in O.interactions:
-        if not i.isReal:
-            continue
-        p, n = i.phys, i.geom.normal
-        d = O.bodies[i.id2].state.pos + h * dem.Vector3(*i.cellDist) - O.bodies[i.id1].state.pos
-        out.append((n[0], n[1], d[0], d[1], p.kn, p.ks, p.normalForce.dot(n), p.shearForce.norm(),
-                    p.tangensOfFrictionAngle))
-    return np.array(out)
-
-
 def sliding_tangent(c):
-    """Eq. (1) with k_t = 0 where the contact is at its Coulomb limit."""
-    sliding = c[:, 7] >= c[:, 6] * c[:, 8] * (1 - 1e-9)
-    arrays = {"normal": c[:, 0:2], "branch": c[:, 2:4], "kn": c[:, 4], "kt": np.where(sliding, 0.0, c[:, 5])}
-    return dem.tangent_eq1(arrays, dem.volume()), sliding
+    """Eq. (1) with k_t = 0 where the contact is at its Coulomb limit (c: dem.contact_arrays())."""
+    sliding = np.linalg.norm(c["ft"], axis=1) >= c["fn"] * c["tan_phi"] * (1 - 1e-9)
+    return dem.tangent_eq1(dict(c, kt=np.where(sliding, 0.0, c["kt"])), dem.volume()), sliding
 
 
 def main(argv=None):
@@ -63,11 +50,11 @@ def main(argv=None):
         dem.apply_strain(de, a.k, 2)
         stress, tangent = dem.stress_and_tangent_yade()
         t0 = time.time()
-        c = contacts()
+        c = dem.contact_arrays()
         loop_ms = 1e3 * (time.time() - t0)
         soft, sliding = sliding_tangent(c)
         rows.append({"axial_strain": round(-(k + 1) * axial, 6), "stress_xx_kpa": round(stress[0] / 1e3, 2),
-                     "stress_yy_kpa": round(stress[1] / 1e3, 2), "contacts": len(c),
+                     "stress_yy_kpa": round(stress[1] / 1e3, 2), "contacts": len(c["kn"]),
                      "sliding_fraction": round(float(sliding.mean()), 4),
                      "tangent_difference": round(float(np.linalg.norm(soft - tangent) / np.linalg.norm(tangent)), 4),
                      # the yy row along this increment: the stress the RVE gave against each tangent's
@@ -84,8 +71,6 @@ def main(argv=None):
         w.writeheader()
         w.writerows(rows)
 
-
-O = dem.O
 
 if __name__ == "__main__":
     main()

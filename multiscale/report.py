@@ -41,11 +41,12 @@ def portable_case(path):
     return cases.to_toml(case)
 
 
-def dem_passes(run_dir, n_points, dem_steps):
+def dem_passes(run_dir, n_points, dem_steps, increment=None):
     """DEM steps in units of one pass: every RVE once through a nominal load step (k x increment
-    strained steps and the one at rest), from the run's case.toml."""
+    strained steps and the one at rest), from the run's case.toml; ``increment`` (default the
+    case's) counts them against another step, to compare runs of different steps."""
     case = cases.load(os.path.join(run_dir, "case.toml"))
-    per_rve = math.ceil(case.material.dem_steps_per_strain * case.loading.increment) + 1
+    per_rve = math.ceil(case.material.dem_steps_per_strain * (increment or case.loading.increment)) + 1
     return np.asarray(dem_steps, dtype=float) / (n_points * per_rve)
 
 

@@ -278,7 +278,7 @@ def sheds(problem, settings, state, model, result, h, increment):
     return _shed(settings, state.records[-1][problem.response], now, h, increment)
 
 
-def balanced(settings):
+def small_step_settings(settings):
     """With newton.refine_drop, a step smaller than the nominal one is iterated to balance: its
     residual under refine_residual (or the case's residual criterion, if stricter), nothing
     carried. The displacement criterion measures the correction against a nominal step's
@@ -335,8 +335,8 @@ def run(problem, model, material, settings, increment, target=None, n_steps=None
                 guess = None
                 if settings.predictor == "previous" and state.last_du is not None and state.last_h > 0:
                     guess = state.last_du * (h / state.last_h)
-                result = newton_step(model, material, h, settings if h > 0.99 * increment else balanced(settings),
-                                     on_iteration, step, cutbacks, nominal=increment,
+                newton = settings if h > 0.99 * increment else small_step_settings(settings)
+                result = newton_step(model, material, h, newton, on_iteration, step, cutbacks, nominal=increment,
                                      previous=state.residual, load=state.load, predictor=guess)
                 dem_steps += result.dem_steps
                 fine = settings.refine_factor * increment

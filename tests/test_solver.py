@@ -273,20 +273,24 @@ def test_predictor_starts_from_the_last_increment_and_lands_on_the_same_solution
     assert [r["noise_floor"] for r in records["previous"][1:]] == [0.0] * 3  # not measured when predicted
 
 
+def stiff_records_or_none(*overrides):
+    """The records of the tiny case to 2e-3 in steps of 1e-3 with the StiffTangent material, or None
+    if it fails to converge."""
+    case = tiny(*overrides)
+    problem, model = build_problem(case)
+    try:
+        return solver.run(problem, model, StiffTangent(model.n_points, 1e5), case.newton, 1e-3, target=0.002).records
+    except solver.ConvergenceError:
+        return None
+
+
 def test_displacement_criterion_accepts_a_still_iterate_under_the_cap_only():
     """criterion = "displacement" takes a step once the correction is small, whatever residual
     is left under residual_cap; "residual" also asks for residual_rtol (1e-12, out of reach)."""
     base = ("loading.target=0.002", "newton.acceleration=none", "newton.residual_rtol=1e-12",
             "newton.displacement_rtol=1e-2", "newton.max_iterations=10", "newton.max_cutbacks=0")
-    results = {}
-    for crit, cap in (("residual", 0.5), ("displacement", 0.5), ("displacement", 1e-9)):
-        case = tiny(*base, f"newton.criterion={crit}", f"newton.residual_cap={cap}")
-        problem, model = build_problem(case)
-        try:
-            results[crit, cap] = solver.run(problem, model, StiffTangent(model.n_points, 1e5), case.newton, 1e-3,
-                                            target=0.002).records
-        except solver.ConvergenceError:
-            results[crit, cap] = None
+    results = {(crit, cap): stiff_records_or_none(*base, f"newton.criterion={crit}", f"newton.residual_cap={cap}")
+               for crit, cap in (("residual", 0.5), ("displacement", 0.5), ("displacement", 1e-9))}
     assert results["residual", 0.5] is None and results["displacement", 1e-9] is None
     records = results["displacement", 0.5]
     assert [r["step"] for r in records] == [1, 2]
@@ -304,15 +308,7 @@ def test_accept_in_balance_takes_an_iterate_under_residual_rtol_that_still_moves
     base = ("loading.target=0.002", "newton.acceleration=none", "newton.residual_rtol=1e-3",
             "newton.displacement_rtol=1e-12", "newton.max_iterations=15", "newton.max_cutbacks=0",
             "newton.criterion=displacement", "newton.residual_cap=0.5")
-    results = {}
-    for flag in ("false", "true"):
-        case = tiny(*base, f"newton.accept_in_balance={flag}")
-        problem, model = build_problem(case)
-        try:
-            results[flag] = solver.run(problem, model, StiffTangent(model.n_points, 1e5), case.newton, 1e-3,
-                                       target=0.002).records
-        except solver.ConvergenceError:
-            results[flag] = None
+    results = {flag: stiff_records_or_none(*base, f"newton.accept_in_balance={flag}") for flag in ("false", "true")}
     assert results["false"] is None
     assert [r["step"] for r in results["true"]] == [1, 2]
     assert all(r["residual"] < 1e-3 and r["carried"] == 0 and r["newton_iterations"] < 15 for r in results["true"])
@@ -395,8 +391,8 @@ def test_refine_drop_needs_a_displacement_controlled_resultant():
 
 def test_refined_steps_are_iterated_to_balance():
     paper = cases.load(os.path.join(ROOT, "cases", "biaxial_smooth.toml"), ["newton.refine_drop=0.025"]).newton
-    b = solver.balanced(paper)  # the displacement criterion would pass an eighth of a step at once
+    b = solver.small_step_settings(paper)  # the displacement criterion would pass an eighth of a step at once
     assert (b.criterion, b.residual_rtol, b.residual_cap, b.carry_imbalance) == ("residual", 0.03, 0.03, False)
     strict = tiny("newton.refine_drop=0.025", "newton.residual_cap=0.01").newton
-    assert solver.balanced(strict) == dataclasses.replace(strict, carry_imbalance=False)
-    assert solver.balanced(tiny().newton) == tiny().newton  # off: the case's own settings
+    assert solver.small_step_settings(strict) == dataclasses.replace(strict, carry_imbalance=False)
+    assert solver.small_step_settings(tiny().newton) == tiny().newton  # off: the case's own settings

@@ -137,9 +137,10 @@ def stress_and_tangent_yade():
 
 
 def contact_arrays():
-    """Arrays of the real contacts: normal (m,2), branch (m,2), kn (m,), kt (m,), fn (m,), ft (m,2)."""
+    """Arrays of the real contacts: normal (m,2), branch (m,2), kn (m,), kt (m,), fn (m,), ft (m,2),
+    tan_phi (m,): the Coulomb limit |ft| <= fn tan_phi."""
     h = O.cell.hSize
-    normals, branches, kn, kt, fn, ft = [], [], [], [], [], []
+    normals, branches, kn, kt, fn, ft, tan_phi = [], [], [], [], [], [], []
     for i in O.interactions:
         if not i.isReal:
             continue
@@ -153,6 +154,7 @@ def contact_arrays():
         kt.append(i.phys.ks)
         fn.append(i.phys.normalForce.dot(n))
         ft.append((i.phys.shearForce[0], i.phys.shearForce[1]))
+        tan_phi.append(i.phys.tangensOfFrictionAngle)
     m = len(kn)
     return {
         "normal": np.array(normals).reshape(m, 2),
@@ -161,6 +163,7 @@ def contact_arrays():
         "kt": np.array(kt),
         "fn": np.array(fn),
         "ft": np.array(ft).reshape(m, 2),
+        "tan_phi": np.array(tan_phi),
     }
 
 
