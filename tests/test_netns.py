@@ -66,8 +66,14 @@ def test_a_dead_host_ends_the_job_without_orphans_and_the_run_resumes(tmp_path, 
     assert run_cli(str(longer), "--out", str(full)).returncode == 0
     p = across(longer, "--out", part)
     _wait_for_step(p, part, 3)
+    killed = 0
     for pid in on_hosts()["msB"]:  # hostB goes down: every process on it is killed
-        os.kill(int(pid), signal.SIGKILL)
+        try:
+            os.kill(int(pid), signal.SIGKILL)
+            killed += 1
+        except ProcessLookupError:  # it died with one killed before it (orted's children do)
+            pass
+    assert killed
     out, _ = p.communicate(timeout=120)
     assert p.returncode != 0 and len(rows(part / "platen.csv")) < 20  # it ended before its end
     assert re.search(r"hostB|10\.77\.0\.2", out), out  # the launcher names the host that died
