@@ -42,6 +42,10 @@ VARIANTS = {
                                          "material.dem_steps_per_strain=1.01e5"],
     # plain Newton corrections: Aitken's factor fitted on noisy residuals before the peak
     "inertial_plain": RELAX + ["material.strain_rate=inertial", "newton.acceleration=none"],
+    # each Gauss point's tangent scaled by its material's secant response over the last step
+    "inertial_secant": RELAX + ["material.strain_rate=inertial", "newton.tangent_scale=secant"],
+    "inertial_secant_k+1%": RELAX + ["material.strain_rate=inertial", "newton.tangent_scale=secant",
+                                     "material.dem_steps_per_strain=1.01e5"],
     "predictor_pstep_residual": RELAX + STEP_TANGENT + ["newton.criterion=residual", "newton.residual_cap=0.1"],
     "reference": ["material.trial_mode=rollback", "material.tangent=perturbation", "loading.increment=5e-4",
                   "newton.displacement_rtol=5e-3", "newton.carry_after=16"],

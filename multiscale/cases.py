@@ -210,6 +210,10 @@ class Newton:
     # guess); "none": it starts from zero in the interior, and iteration 0 re-evaluates the
     # converged state, which measures the noise floor the residual criterion widens by
     predictor: str = field(_s("none", ("none", "previous")))
+    # "secant": each Gauss point's tangent is scaled by the work its material did over the last
+    # converged step against the work the tangent predicts (multiscale.solver.secant_factors), so
+    # that the corrections see where the packing yielded; "none": the material's tangent as it is
+    tangent_scale: str = field(_s("none", ("none", "secant")))
     # A step that would shed the problem's resultant (the platen stress, the footing load) by more
     # than this fraction per nominal increment is taken again, and the steps after it, in steps of
     # refine_factor x the increment, doubling back once a step sheds less; every step below the
