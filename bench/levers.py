@@ -46,6 +46,10 @@ VARIANTS = {
     "inertial_secant": RELAX + ["material.strain_rate=inertial", "newton.tangent_scale=secant"],
     "inertial_secant_k+1%": RELAX + ["material.strain_rate=inertial", "newton.tangent_scale=secant",
                                      "material.dem_steps_per_strain=1.01e5"],
+    # Aitken's factor carried from step to step instead of restarting at 1
+    "inertial_aitken_prev": RELAX + ["material.strain_rate=inertial", "newton.aitken_start=previous"],
+    "inertial_aitken_prev_k+1%": RELAX + ["material.strain_rate=inertial", "newton.aitken_start=previous",
+                                          "material.dem_steps_per_strain=1.01e5"],
     "predictor_pstep_residual": RELAX + STEP_TANGENT + ["newton.criterion=residual", "newton.residual_cap=0.1"],
     "reference": ["material.trial_mode=rollback", "material.tangent=perturbation", "loading.increment=5e-4",
                   "newton.displacement_rtol=5e-3", "newton.carry_after=16"],

@@ -205,6 +205,9 @@ class Newton:
     # convergence past the peak, where plain corrections with that tangent make things worse)
     acceleration: str = field(_s("aitken", ("none", "aitken", "anderson")))
     anderson_depth: int = field(_i(5, lo=1))  # corrections Anderson mixing remembers
+    # "previous": a step's Aitken factor starts where the last step's ended, not at 1 (the ratio by
+    # which the elastic tangent falls short changes slowly from step to step)
+    aitken_start: str = field(_s("one", ("one", "previous")))
     # "previous": a step's first iterate is the last converged increment scaled to this step's
     # (a secant predictor: the first DEM pass then runs near the answer, not at the tangent's
     # guess); "none": it starts from zero in the interior, and iteration 0 re-evaluates the

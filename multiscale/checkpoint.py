@@ -13,7 +13,7 @@ import numpy as np
 log = logging.getLogger("multiscale")
 MANIFEST = "MANIFEST.json"
 # State fields a checkpoint holds when they are set (newton.tangent_scale's)
-OPTIONAL = ("stress", "tangent_scale")
+OPTIONAL = ("stress", "tangent_scale", "omega")
 
 
 class CheckpointError(ValueError):

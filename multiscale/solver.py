@@ -68,6 +68,7 @@ class State:
     last_h: float = 0.0           # ... and its load-parameter increment: newton.predictor's source
     stress: np.ndarray = None     # the last converged Gauss-point stresses (n, 3) ...
     tangent_scale: np.ndarray = None  # ... and newton.tangent_scale's factors (n,) from that step
+    omega: np.ndarray = None      # Aitken's factor when the last step was accepted (newton.aitken_start)
 
     @classmethod
     def initial(cls, n_points, step_size):
@@ -88,6 +89,7 @@ class StepResult:
     floor: float = 0.0            # the material's noise floor at iteration 0
     residual_vector: np.ndarray = None
     tangent: np.ndarray = None    # the material's tangent at the accepted iterate (unscaled)
+    omega: float = None           # Aitken's factor at acceptance
 
 
 def _diagnostic(material, key, reduce, default):
@@ -132,8 +134,8 @@ class Aitken:
     """Aitken's delta-squared on the corrections: the RVE (elastic) tangent is stiffer than
     the material's response, so plain corrections fall short by a steady ratio."""
 
-    def __init__(self):
-        self.omega, self.last = 1.0, None
+    def __init__(self, omega=1.0):
+        self.omega, self.last = omega, None
 
     def next_iterate(self, x, delta):
         if self.last is not None:
@@ -166,16 +168,17 @@ class Anderson:
         return x + step
 
 
-def acceleration(settings):
+def acceleration(settings, omega=None):
+    """The step's acceleration; Aitken's factor starts at ``omega`` (newton.aitken_start) or 1."""
     if settings.acceleration == "anderson":
         return Anderson(settings.anderson_depth)
-    return Aitken() if settings.acceleration == "aitken" else Plain()
+    return Aitken(1.0 if omega is None else omega) if settings.acceleration == "aitken" else Plain()
 
 
 # ---------------------------------------------------------------- one load step
 
 def newton_step(model, material, increment, settings, on_iteration=None, step=0, attempt=0, nominal=None,
-                previous=None, load=0.0, predictor=None, tangent_scale=None):
+                previous=None, load=0.0, predictor=None, tangent_scale=None, omega=None):
     """Try one load step of load-parameter increment ``increment`` from the converged state
     ``load``; returns a StepResult. On success model.du holds the increment and the
     material's last trial is the converged state (not yet committed).
@@ -195,7 +198,7 @@ def newton_step(model, material, increment, settings, on_iteration=None, step=0,
     model.du.x.array[:] = predictor if predicted else 0.0
     model.set_load(increment, load + increment)
     dem_steps, reference, res, floor = 0, None, np.inf, 0.0
-    accel = acceleration(settings)
+    accel = acceleration(settings, omega)
     carry_from = min(settings.carry_after or settings.max_iterations, settings.max_iterations)
 
     def failed(it, reason, fatal=False):
@@ -233,7 +236,8 @@ def newton_step(model, material, increment, settings, on_iteration=None, step=0,
         balanced, carried = accepts(settings, it + predicted, res, du_rel, floor, carry_from + predicted)
         if balanced or carried:
             return StepResult(True, it + 1, res, dem_steps, carried=carried, stress=stress, floor=floor,
-                              residual_vector=model.free_residual.copy(), tangent=tangent)
+                              residual_vector=model.free_residual.copy(), tangent=tangent,
+                              omega=getattr(accel, "omega", None))
         # Iteration 0 is in balance before the load moves (unless predicted); the first residual
         # after the prescribed increment is the reference for divergence.
         if it == 1 - predicted:
@@ -275,6 +279,7 @@ def commit(model, material, state, result, h):
         before = np.ones(len(dstrain)) if state.tangent_scale is None else state.tangent_scale
         state.tangent_scale = secant_factors(dstrain, result.stress - state.stress, result.tangent, before)
     state.stress = None if result.stress is None else np.array(result.stress, dtype=float)
+    state.omega = None if result.omega is None else np.array(result.omega)
     state.strain = state.strain + dstrain
     state.last_du, state.last_h = model.du.x.array.copy(), h
     model.move_mesh()
@@ -367,7 +372,9 @@ def run(problem, model, material, settings, increment, target=None, n_steps=None
                 newton = settings if h > 0.99 * increment else small_step_settings(settings)
                 scale = state.tangent_scale if settings.tangent_scale == "secant" else None
                 result = newton_step(model, material, h, newton, on_iteration, step, cutbacks, nominal=increment,
-                                     previous=state.residual, load=state.load, predictor=guess, tangent_scale=scale)
+                                     previous=state.residual, load=state.load, predictor=guess, tangent_scale=scale,
+                                     omega=float(state.omega) if settings.aitken_start == "previous" and
+                                     state.omega is not None else None)
                 dem_steps += result.dem_steps
                 fine = settings.refine_factor * increment
                 if result.converged and h > 1.001 * fine and sheds(problem, settings, state, model, result, h, increment):
