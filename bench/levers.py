@@ -8,11 +8,12 @@ Writes docs/speed_accuracy/levers.csv. Each variant's folder under runs/levers i
 (delete it to re-run). Wall times are only comparable between variants run alone on the machine.
 """
 import argparse
+import csv
 import os
 
 import numpy as np
 
-from bench.speed_accuracy import run_variant, write_csv
+from bench.speed_accuracy import run_variant, variant_folder, write_csv
 from multiscale import analysis, report
 
 BASE = ["problem.nx=2", "problem.ny=4"]
@@ -42,14 +43,6 @@ VARIANTS = {
                                          "material.dem_steps_per_strain=1.01e5"],
     # plain Newton corrections: Aitken's factor fitted on noisy residuals before the peak
     "inertial_plain": RELAX + ["material.strain_rate=inertial", "newton.acceleration=none"],
-    # each Gauss point's tangent scaled by its material's secant response over the last step
-    "inertial_secant": RELAX + ["material.strain_rate=inertial", "newton.tangent_scale=secant"],
-    "inertial_secant_k+1%": RELAX + ["material.strain_rate=inertial", "newton.tangent_scale=secant",
-                                     "material.dem_steps_per_strain=1.01e5"],
-    # Aitken's factor carried from step to step instead of restarting at 1
-    "inertial_aitken_prev": RELAX + ["material.strain_rate=inertial", "newton.aitken_start=previous"],
-    "inertial_aitken_prev_k+1%": RELAX + ["material.strain_rate=inertial", "newton.aitken_start=previous",
-                                          "material.dem_steps_per_strain=1.01e5"],
     "predictor_pstep_residual": RELAX + STEP_TANGENT + ["newton.criterion=residual", "newton.residual_cap=0.1"],
     "reference": ["material.trial_mode=rollback", "material.tangent=perturbation", "loading.increment=5e-4",
                   "newton.displacement_rtol=5e-3", "newton.carry_after=16"],
@@ -68,11 +61,7 @@ def main(argv=None):
     a = ap.parse_args(argv)
     names = a.only or list(VARIANTS)
     runs = {n: run_variant(n, VARIANTS[n], a.out, "cases/biaxial_smooth.toml", base=BASE) for n in names}
-    done = {n: r for n, r in runs.items() if r[1] == "ok"}
-    ref = done.get("reference")
-    ref_curve = analysis.platen_curve(ref[0]) if ref else None
-    base = done.get("predictor")
-    base_curve = analysis.platen_curve(base[0]) if base else None
+    ref_curve, base_curve = (finished_curve(a.out, n) for n in ("reference", "predictor"))
     rows = []
     for n, (folder, status, wall) in runs.items():
         row = {"variant": n, "overrides": " ".join(VARIANTS[n]), "status": status, "wall_s": round(wall, 1)}
@@ -100,7 +89,28 @@ def main(argv=None):
         rows.append(row)
         print(", ".join(f"{k} {row.get(k, '')}" for k in COLUMNS))
     os.makedirs(os.path.dirname(a.csv), exist_ok=True)
-    write_csv(a.csv, COLUMNS, rows)
+    write_csv(a.csv, COLUMNS, merged(a.csv, rows))
+
+
+def finished_curve(out_root, name):
+    """The platen curve of a variant that ran to its end (run this time or before), or None."""
+    folder = variant_folder(out_root, name)
+    done = os.path.join(folder, "done")
+    if os.path.isfile(done) and open(done).read().startswith("ok"):
+        return analysis.platen_curve(folder)
+    return None
+
+
+def merged(path, rows):
+    """The csv's rows with those just run replaced or added: a variant not run this time keeps its
+    row, also one whose overrides the code no longer has (the docs say at which commit it ran)."""
+    new = {r["variant"]: r for r in rows}
+    old = []
+    if os.path.isfile(path):
+        with open(path, newline="") as f:
+            old = list(csv.DictReader(f))
+    kept = [new.pop(r["variant"], r) for r in old]
+    return kept + list(new.values())
 
 
 if __name__ == "__main__":

@@ -58,9 +58,13 @@ COLUMNS = ["variant", "overrides", "status", "wall_s", "dem_steps", "newton_iter
            "l2_error", "peak_error", "bands", "band_inclinations_deg", "same_band_pattern"]
 
 
+def variant_folder(out_root, name):
+    return os.path.join(out_root, name.replace("+", "_").replace("=", ""))
+
+
 def run_variant(name, overrides, out_root, case, base=BASE):
     """Run the case with base + overrides into out_root/name, once; returns (folder, status, wall s)."""
-    out = os.path.join(out_root, name.replace("+", "_").replace("=", ""))
+    out = variant_folder(out_root, name)
     done = os.path.join(out, "done")
     if not os.path.isfile(done):
         if os.path.isdir(out):

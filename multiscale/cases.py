@@ -205,18 +205,11 @@ class Newton:
     # convergence past the peak, where plain corrections with that tangent make things worse)
     acceleration: str = field(_s("aitken", ("none", "aitken", "anderson")))
     anderson_depth: int = field(_i(5, lo=1))  # corrections Anderson mixing remembers
-    # "previous": a step's Aitken factor starts where the last step's ended, not at 1 (the ratio by
-    # which the elastic tangent falls short changes slowly from step to step)
-    aitken_start: str = field(_s("one", ("one", "previous")))
     # "previous": a step's first iterate is the last converged increment scaled to this step's
     # (a secant predictor: the first DEM pass then runs near the answer, not at the tangent's
     # guess); "none": it starts from zero in the interior, and iteration 0 re-evaluates the
     # converged state, which measures the noise floor the residual criterion widens by
     predictor: str = field(_s("none", ("none", "previous")))
-    # "secant": each Gauss point's tangent is scaled by the work its material did over the last
-    # converged step against the work the tangent predicts (multiscale.solver.secant_factors), so
-    # that the corrections see where the packing yielded; "none": the material's tangent as it is
-    tangent_scale: str = field(_s("none", ("none", "secant")))
     # A step that would shed the problem's resultant (the platen stress, the footing load) by more
     # than this fraction per nominal increment is taken again, and the steps after it, in steps of
     # refine_factor x the increment, doubling back once a step sheds less; every step below the

@@ -12,8 +12,6 @@ import numpy as np
 
 log = logging.getLogger("multiscale")
 MANIFEST = "MANIFEST.json"
-# State fields a checkpoint holds when they are set (newton.tangent_scale's)
-OPTIONAL = ("stress", "tangent_scale", "omega")
 
 
 class CheckpointError(ValueError):
@@ -87,8 +85,7 @@ def save_checkpoint(directory, model, material, state):
     np.savez(os.path.join(tmp, "fem.npz"), coordinates=model.coordinates(), strain=state.strain,
              step=state.step, load=state.load, step_size=state.step_size, record_keys=np.array(keys, dtype=str),
              residual=np.zeros(0) if state.residual is None else state.residual,
-             last_du=np.zeros(0) if state.last_du is None else state.last_du, last_h=state.last_h,
-             **{k: np.zeros(0) if getattr(state, k) is None else getattr(state, k) for k in OPTIONAL}, **rec)
+             last_du=np.zeros(0) if state.last_du is None else state.last_du, last_h=state.last_h, **rec)
     material.save_state(tmp)
     _write_manifest(tmp)
     os.rename(tmp, final)
@@ -124,8 +121,5 @@ def load_checkpoint(path, model, material):
                       residual=z["residual"].copy() if z["residual"].size else None)
         if "last_du" in z.files and z["last_du"].size:  # checkpoints before newton.predictor have none
             state.last_du, state.last_h = z["last_du"].copy(), float(z["last_h"])
-        for k in OPTIONAL:  # older checkpoints have none
-            if k in z.files and z[k].size:
-                setattr(state, k, z[k].copy())
     material.load_state(path)
     return state

@@ -66,9 +66,6 @@ class State:
     residual: np.ndarray = None   # free residual vector of the last accepted iterate
     last_du: np.ndarray = None    # the last converged displacement increment (dof vector) ...
     last_h: float = 0.0           # ... and its load-parameter increment: newton.predictor's source
-    stress: np.ndarray = None     # the last converged Gauss-point stresses (n, 3) ...
-    tangent_scale: np.ndarray = None  # ... and newton.tangent_scale's factors (n,) from that step
-    omega: np.ndarray = None      # Aitken's factor when the last step was accepted (newton.aitken_start)
 
     @classmethod
     def initial(cls, n_points, step_size):
@@ -88,8 +85,6 @@ class StepResult:
     stress: np.ndarray = None     # the accepted Gauss-point stresses
     floor: float = 0.0            # the material's noise floor at iteration 0
     residual_vector: np.ndarray = None
-    tangent: np.ndarray = None    # the material's tangent at the accepted iterate (unscaled)
-    omega: float = None           # Aitken's factor at acceptance
 
 
 def _diagnostic(material, key, reduce, default):
@@ -134,8 +129,8 @@ class Aitken:
     """Aitken's delta-squared on the corrections: the RVE (elastic) tangent is stiffer than
     the material's response, so plain corrections fall short by a steady ratio."""
 
-    def __init__(self, omega=1.0):
-        self.omega, self.last = omega, None
+    def __init__(self):
+        self.omega, self.last = 1.0, None
 
     def next_iterate(self, x, delta):
         if self.last is not None:
@@ -168,17 +163,16 @@ class Anderson:
         return x + step
 
 
-def acceleration(settings, omega=None):
-    """The step's acceleration; Aitken's factor starts at ``omega`` (newton.aitken_start) or 1."""
+def acceleration(settings):
     if settings.acceleration == "anderson":
         return Anderson(settings.anderson_depth)
-    return Aitken(1.0 if omega is None else omega) if settings.acceleration == "aitken" else Plain()
+    return Aitken() if settings.acceleration == "aitken" else Plain()
 
 
 # ---------------------------------------------------------------- one load step
 
 def newton_step(model, material, increment, settings, on_iteration=None, step=0, attempt=0, nominal=None,
-                previous=None, load=0.0, predictor=None, tangent_scale=None, omega=None):
+                previous=None, load=0.0, predictor=None):
     """Try one load step of load-parameter increment ``increment`` from the converged state
     ``load``; returns a StepResult. On success model.du holds the increment and the
     material's last trial is the converged state (not yet committed).
@@ -190,15 +184,13 @@ def newton_step(model, material, increment, settings, on_iteration=None, step=0,
     (``previous``) and the same state re-evaluated at iteration 0: what re-running the DEM
     alone does; the imbalance a step accepted is not part of it, so it cannot ratchet up.
     With ``predictor`` (a dof vector: newton.predictor) the first iterate is that vector, the
-    first evaluation is a real trial that may already be accepted, and no floor is measured.
-    With ``tangent_scale`` (n,) each Gauss point's tangent is scaled by its factor before assembly
-    (newton.tangent_scale); the residual and the stresses are the material's own."""
+    first evaluation is a real trial that may already be accepted, and no floor is measured."""
     material.rollback()
     predicted = predictor is not None
     model.du.x.array[:] = predictor if predicted else 0.0
     model.set_load(increment, load + increment)
     dem_steps, reference, res, floor = 0, None, np.inf, 0.0
-    accel = acceleration(settings, omega)
+    accel = acceleration(settings)
     carry_from = min(settings.carry_after or settings.max_iterations, settings.max_iterations)
 
     def failed(it, reason, fatal=False):
@@ -214,7 +206,7 @@ def newton_step(model, material, increment, settings, on_iteration=None, step=0,
             raise Stopped(f"signal {_stop['signal']}")
         if not (np.all(np.isfinite(stress)) and np.all(np.isfinite(tangent))):
             return failed(it, "material returned NaN/inf")
-        model.set_gauss(stress, tangent if tangent_scale is None else tangent * tangent_scale[:, None, None])
+        model.set_gauss(stress, tangent)
         delta, r_free, f_int = model.newton_correction()
         res = r_free / f_int if f_int > 0 else r_free
         norm_du = np.linalg.norm(model.du.x.array)
@@ -236,8 +228,7 @@ def newton_step(model, material, increment, settings, on_iteration=None, step=0,
         balanced, carried = accepts(settings, it + predicted, res, du_rel, floor, carry_from + predicted)
         if balanced or carried:
             return StepResult(True, it + 1, res, dem_steps, carried=carried, stress=stress, floor=floor,
-                              residual_vector=model.free_residual.copy(), tangent=tangent,
-                              omega=getattr(accel, "omega", None))
+                              residual_vector=model.free_residual.copy())
         # Iteration 0 is in balance before the load moves (unless predicted); the first residual
         # after the prescribed increment is the reference for divergence.
         if it == 1 - predicted:
@@ -250,37 +241,12 @@ def newton_step(model, material, increment, settings, on_iteration=None, step=0,
                   f"no convergence in {settings.max_iterations} iterations (residual {res:.3e})")
 
 
-def secant_factors(dstrain, dstress, tangent, before):
-    """newton.tangent_scale = "secant": each Gauss point's factor is the work its material did over
-    the step just taken against the work its tangent predicts for that strain,
-    (de : ds) / (de : D de), within SECANT_SCALE. The RVE's elastic tangent stays stiff while the
-    packing yields and, in a band, softens (docs/speed_accuracy.md, section 4): one factor per point
-    lets the corrections see where the material gave way, where Aitken fits one to all. A point
-    strained by less than a tenth of the median point keeps its factor ``before``: its ratio is the
-    DEM's noise."""
-    predicted = np.einsum("ni,nij,nj->n", dstrain, tangent, dstrain)
-    done = np.einsum("ni,ni->n", dstrain, dstress)
-    size = np.linalg.norm(dstrain, axis=1)
-    strained = (size > 0.1 * np.median(size)) & (predicted > 0)
-    fit = np.clip(np.divide(done, predicted, out=np.ones_like(done), where=strained), *SECANT_SCALE)
-    return np.where(strained, fit, before)
-
-
-SECANT_SCALE = (0.05, 1.0)  # bounds of newton.tangent_scale's factors: the assembled tangent stays positive
-
-
 def commit(model, material, state, result, h):
     """Take the step newton_step accepted (load-parameter increment h): the material's trial,
     the strains, the mesh and the load move on; State is what a checkpoint saves."""
     material.commit()
     state.residual = result.residual_vector
-    dstrain = model.strain_increment()
-    if state.stress is not None and result.tangent is not None:
-        before = np.ones(len(dstrain)) if state.tangent_scale is None else state.tangent_scale
-        state.tangent_scale = secant_factors(dstrain, result.stress - state.stress, result.tangent, before)
-    state.stress = None if result.stress is None else np.array(result.stress, dtype=float)
-    state.omega = None if result.omega is None else np.array(result.omega)
-    state.strain = state.strain + dstrain
+    state.strain = state.strain + model.strain_increment()
     state.last_du, state.last_h = model.du.x.array.copy(), h
     model.move_mesh()
     state.step += 1
@@ -370,11 +336,8 @@ def run(problem, model, material, settings, increment, target=None, n_steps=None
                 if settings.predictor == "previous" and state.last_du is not None and state.last_h > 0:
                     guess = state.last_du * (h / state.last_h)
                 newton = settings if h > 0.99 * increment else small_step_settings(settings)
-                scale = state.tangent_scale if settings.tangent_scale == "secant" else None
                 result = newton_step(model, material, h, newton, on_iteration, step, cutbacks, nominal=increment,
-                                     previous=state.residual, load=state.load, predictor=guess, tangent_scale=scale,
-                                     omega=float(state.omega) if settings.aitken_start == "previous" and
-                                     state.omega is not None else None)
+                                     previous=state.residual, load=state.load, predictor=guess)
                 dem_steps += result.dem_steps
                 fine = settings.refine_factor * increment
                 if result.converged and h > 1.001 * fine and sheds(problem, settings, state, model, result, h, increment):
