@@ -43,6 +43,11 @@ VARIANTS = {
                                          "material.dem_steps_per_strain=1.01e5"],
     # plain Newton corrections: Aitken's factor fitted on noisy residuals before the peak
     "inertial_plain": RELAX + ["material.strain_rate=inertial", "newton.acceleration=none"],
+    # a looser quasi-static check: an RVE relaxes after a trial only while its unbalanced-force ratio
+    # is above 0.1 (the paper cases: 0.05)
+    "inertial_unbalanced0.1": RELAX + ["material.strain_rate=inertial", "material.max_unbalanced=0.1"],
+    "inertial_unbalanced0.1_k+1%": RELAX + ["material.strain_rate=inertial", "material.max_unbalanced=0.1",
+                                            "material.dem_steps_per_strain=1.01e5"],
     "predictor_pstep_residual": RELAX + STEP_TANGENT + ["newton.criterion=residual", "newton.residual_cap=0.1"],
     "reference": ["material.trial_mode=rollback", "material.tangent=perturbation", "loading.increment=5e-4",
                   "newton.displacement_rtol=5e-3", "newton.carry_after=16"],

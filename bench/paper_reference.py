@@ -34,6 +34,8 @@ VARIANTS = {
     # smooth half-step run was then resumed to 10 % with --set loading.target=0.1: docs/paper.md)
     "tolerance": ["newton.displacement_rtol=5e-3", "loading.target=0.04", "output.fields_every=0"],
     "half-step": ["loading.increment=5e-4", "loading.target=0.04", "output.fields_every=0"],
+    # a looser quasi-static check: relaxation after a trial stops at an unbalanced-force ratio of 0.1
+    "unbalanced": ["material.max_unbalanced=0.1", "output.fields_every=0"],
 }
 # where each run's small files (platen.csv, case.toml, run_summary.json) are committed; the band
 # columns come from the run's gauss.h5, which is not (rerun this bench to redo them)
@@ -43,13 +45,16 @@ COMMITTED = {"biaxial-{case}": "docs/paper/{case}", "paper-{case}-reference": "d
              "paper-{case}-constant-k+1%": "docs/paper/{case}-constant-spread",
              "paper-{case}-refine": "docs/paper/{case}-refine",
              "paper-{case}-tolerance": "docs/paper/{case}-tolerance",
-             "paper-{case}-half-step": "docs/paper/{case}-half-step"}
+             "paper-{case}-half-step": "docs/paper/{case}-half-step",
+             "paper-{case}-unbalanced": "docs/paper/{case}-unbalanced"}
 # (run, against) pairs by COMMITTED's keys
 PAIRS = [("biaxial-{case}", "paper-{case}-reference"), ("paper-{case}-k+1%", "paper-{case}-reference"),
          ("paper-{case}-k+1%", "biaxial-{case}"), ("biaxial-{case}-constant", "paper-{case}-reference"),
          ("paper-{case}-constant-k+1%", "biaxial-{case}-constant"), ("biaxial-{case}", "biaxial-{case}-constant"),
          ("paper-{case}-refine", "paper-{case}-reference"), ("paper-{case}-refine", "biaxial-{case}"),
-         ("paper-{case}-half-step", "paper-{case}-reference"), ("paper-{case}-half-step", "biaxial-{case}")]
+         ("paper-{case}-half-step", "paper-{case}-reference"), ("paper-{case}-half-step", "biaxial-{case}"),
+         ("paper-{case}-unbalanced", "paper-{case}-reference"), ("paper-{case}-unbalanced", "biaxial-{case}"),
+         ("paper-{case}-unbalanced", "paper-{case}-k+1%")]
 COLUMNS = ["case", "run", "run_files", "against", "against_files", "steps", "wall_s", "dem_passes_per_step", "newton_iterations_mean",
            "carried_steps", "residual_median_post_peak", "l2", "peak", "stress_at_10pc", "bands", "inclinations_deg",
            "dem_passes_per_nominal_step", "newton_iterations_per_nominal_step"]
