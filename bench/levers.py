@@ -4,7 +4,7 @@ The smooth paper case (cases/biaxial_smooth.toml, 400-disk RVEs, k = 1e5, 1e-3 p
 2 x 4 elements (32 RVEs) to 10 %: each variant changes the committed settings by the overrides
 below. Cost: DEM passes per step (one pass = every RVE once through a nominal step) and Newton
 iterations; accuracy: relative L2 distance of the platen curve from the variant named "reference".
-Writes docs/speed_accuracy/levers.csv. Each variant's folder under runs/levers is reused if done
+Writes docs/speed_accuracy/levers.csv (a variant not run this time keeps its row). Each variant's folder under runs/levers is reused if done
 (delete it to re-run). Wall times are only comparable between variants run alone on the machine.
 """
 import argparse
