@@ -13,7 +13,7 @@ import os
 
 import numpy as np
 
-from bench.speed_accuracy import run_variant, variant_folder, write_csv
+from bench.speed_accuracy import finished, run_variant, variant_folder, write_csv
 from multiscale import analysis, report
 
 BASE = ["problem.nx=2", "problem.ny=4"]
@@ -100,10 +100,8 @@ def main(argv=None):
 def finished_curve(out_root, name):
     """The platen curve of a variant that ran to its end (run this time or before), or None."""
     folder = variant_folder(out_root, name)
-    done = os.path.join(folder, "done")
-    if os.path.isfile(done) and open(done).read().startswith("ok"):
-        return analysis.platen_curve(folder)
-    return None
+    ran = finished(folder)
+    return analysis.platen_curve(folder) if ran and ran[0] == "ok" else None
 
 
 def merged(path, rows):

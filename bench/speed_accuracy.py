@@ -78,8 +78,18 @@ def run_variant(name, overrides, out_root, case, base=BASE):
         os.makedirs(out, exist_ok=True)  # a case refused before the run made its folder
         with open(done, "w") as f:
             f.write(f"{status}\n{time.time() - t}\n")
-    status, wall = open(done).read().splitlines()[:2]
-    return out, status, float(wall)
+    status, wall = finished(out)
+    return out, status, wall
+
+
+def finished(folder):
+    """(status, wall s) that run_variant wrote for a variant's folder, or None if it has not run."""
+    done = os.path.join(folder, "done")
+    if not os.path.isfile(done):
+        return None
+    with open(done) as f:
+        status, wall = f.read().splitlines()[:2]
+    return status, float(wall)
 
 
 def main(argv=None):
