@@ -12,7 +12,9 @@ From a run's last checkpoint (just before the drop) two experiments, each from t
 
 The committed experiments (docs/paper/descent/, each hold.csv copied from its run folder):
     python -m multiscale run cases/biaxial_smooth.toml --workers 2 --set loading.target=0.026 \
-        --set output.fields_every=0 --out runs/hold/smooth-base
+        --set output.fields_every=0 --set material.max_unbalanced=0.05 --out runs/hold/smooth-base
+(the quasi-static check of the run they start from, docs/paper/smooth-check0.05; the case files have
+0.1 since)
     python -m bench.descent_hold runs/hold/smooth-base --holds 8 --load-steps 14 --out runs/hold/smooth-tol1e-2
     python -m bench.descent_hold runs/hold/smooth-base --holds 0 --load-steps 40 --increment 1.25e-4 \
         --tolerance 3e-2 --out runs/hold/smooth-tol3e-2-h1.25e-4      (and 56 steps of 6.25e-5)
@@ -121,7 +123,7 @@ def load(problem, model, material, state, settings, n, nominal, log):
 
 
 COMMITTED = "docs/paper/descent"  # one folder per experiment, each with its hold.csv
-RUNS = ("docs/paper/smooth", "docs/paper/smooth-reference", "docs/paper/smooth-refine")
+RUNS = ("docs/paper/smooth-check0.05", "docs/paper/smooth-reference", "docs/paper/smooth-refine")
 
 
 def figure(folder=COMMITTED, runs=RUNS):

@@ -13,7 +13,7 @@ import os
 
 import numpy as np
 
-from bench.speed_accuracy import finished, run_variant, variant_folder, write_csv
+from bench.speed_accuracy import finished, merged, run_variant, variant_folder, write_csv
 from multiscale import analysis, report
 
 BASE = ["problem.nx=2", "problem.ny=4"]
@@ -102,18 +102,6 @@ def finished_curve(out_root, name):
     folder = variant_folder(out_root, name)
     ran = finished(folder)
     return analysis.platen_curve(folder) if ran and ran[0] == "ok" else None
-
-
-def merged(path, rows):
-    """The csv's rows with those just run replaced or added: a variant not run this time keeps its
-    row, also one whose overrides the code no longer has (the docs say at which commit it ran)."""
-    new = {r["variant"]: r for r in rows}
-    old = []
-    if os.path.isfile(path):
-        with open(path, newline="") as f:
-            old = list(csv.DictReader(f))
-    kept = [new.pop(r["variant"], r) for r in old]
-    return kept + list(new.values())
 
 
 if __name__ == "__main__":

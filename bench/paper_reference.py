@@ -3,58 +3,73 @@ size (python -m bench.paper_reference [--run NAME ...]).
 
 Runs (each resumable: an interrupted run continues from its checkpoint with unchanged settings):
   runs/paper-<case>-<variant>, the case file (cases/biaxial_<case>.toml) with the overrides below.
-The fast run is the one `make paper` wrote (runs/biaxial-<case>). Distances (docs/paper/reference.csv):
-relative L2 over the curve, peak, stress at 10 %, band count and inclination, each of a run
-against the reference, and the spread: the fast settings with 1 % more DEM steps per unit
-strain, a change with no physical meaning, against the fast run. The fast settings before the
-inertial strain rate (material.strain_rate = "constant") are compared too, where their runs are
-kept (runs/biaxial-<case>-constant, runs/paper-<case>-constant-k+1%).
+The fast run is the one `make paper` wrote (runs/biaxial-<case>). Distances (docs/paper/reference.csv;
+a pair whose runs are not here keeps its row): relative L2 over the curve, peak, stress at 10 %, band
+count and inclination, each of a run against the reference, and the spread: the fast settings with
+1 % more DEM steps per unit strain, a change with no physical meaning, against the fast run ("twin"
+for the case files' settings, "k+1%" for those of the quasi-static check at 0.05, see CHECK). The fast
+settings before the inertial strain rate (material.strain_rate = "constant") are compared too, where
+their runs are kept (runs/biaxial-<case>-constant, runs/paper-<case>-constant-k+1%).
 """
 import argparse
 import csv
+import json
 import os
 import subprocess
 import sys
 
 import numpy as np
 
-from bench.speed_accuracy import _band_input
+from bench.speed_accuracy import _band_input, merged
 from multiscale import analysis, cases, plots, report
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+# The runs committed under docs/paper were made with the quasi-static check at 0.05, the case files'
+# value before commit cab90dd (0.1 since, measured against them): each of those variants keeps 0.05,
+# so that its committed files can be made again; "check0.05" is the fast run of then
+CHECK = ["material.max_unbalanced=0.05"]
 VARIANTS = {
     # half the load step, twice the Newton tolerance, no carried imbalance before iteration 16, and
     # every RVE at k (the strain rate the fast settings raise where an RVE's pressure allows)
-    "reference": ["loading.increment=5e-4", "newton.displacement_rtol=5e-3", "newton.carry_after=16",
-                  "material.strain_rate=constant", "output.fields_every=0"],
-    "k+1%": ["material.dem_steps_per_strain=1.01e5", "output.fields_every=0"],
+    "reference": CHECK + ["loading.increment=5e-4", "newton.displacement_rtol=5e-3", "newton.carry_after=16",
+                          "material.strain_rate=constant", "output.fields_every=0"],
+    "check0.05": CHECK,
+    "k+1%": CHECK + ["material.dem_steps_per_strain=1.01e5", "output.fields_every=0"],
     # the fast settings with the drop as the band forms taken in steps of 1/8 (docs/paper.md, item 9)
-    "refine": ["newton.refine_drop=0.025"],
+    "refine": CHECK + ["newton.refine_drop=0.025"],
     # the reference's two changes that could move the band's onset, each alone, to 4 % (--onset; the
     # smooth half-step run was then resumed to 10 % with --set loading.target=0.1: docs/paper.md)
-    "tolerance": ["newton.displacement_rtol=5e-3", "loading.target=0.04", "output.fields_every=0"],
-    "half-step": ["loading.increment=5e-4", "loading.target=0.04", "output.fields_every=0"],
-    # a looser quasi-static check: relaxation after a trial stops at an unbalanced-force ratio of 0.1
-    "unbalanced": ["material.max_unbalanced=0.1", "output.fields_every=0"],
+    "tolerance": CHECK + ["newton.displacement_rtol=5e-3", "loading.target=0.04", "output.fields_every=0"],
+    "half-step": CHECK + ["loading.increment=5e-4", "loading.target=0.04", "output.fields_every=0"],
+    # the chaotic spread of the case files' settings: k + 1 %, a change with no physical meaning
+    "twin": ["material.dem_steps_per_strain=1.01e5", "output.fields_every=0"],
 }
 # where each run's small files (platen.csv, case.toml, run_summary.json) are committed; the band
 # columns come from the run's gauss.h5, which is not (rerun this bench to redo them)
 COMMITTED = {"biaxial-{case}": "docs/paper/{case}", "paper-{case}-reference": "docs/paper/{case}-reference",
+             "paper-{case}-check0.05": "docs/paper/{case}-check0.05",
              "paper-{case}-k+1%": "docs/paper/{case}-spread",
              "biaxial-{case}-constant": "docs/paper/{case}-constant",
              "paper-{case}-constant-k+1%": "docs/paper/{case}-constant-spread",
              "paper-{case}-refine": "docs/paper/{case}-refine",
              "paper-{case}-tolerance": "docs/paper/{case}-tolerance",
              "paper-{case}-half-step": "docs/paper/{case}-half-step",
-             "paper-{case}-unbalanced": "docs/paper/{case}-unbalanced"}
+             # the case files' settings, run by `--run unbalanced` of commit 2e17860 on the host of the
+             # runs above, before they were the case files': against biaxial-{case}, round-off alone
+             "paper-{case}-unbalanced": "docs/paper/{case}-unbalanced",
+             "paper-{case}-twin": "docs/paper/{case}-twin"}
 # (run, against) pairs by COMMITTED's keys
-PAIRS = [("biaxial-{case}", "paper-{case}-reference"), ("paper-{case}-k+1%", "paper-{case}-reference"),
-         ("paper-{case}-k+1%", "biaxial-{case}"), ("biaxial-{case}-constant", "paper-{case}-reference"),
-         ("paper-{case}-constant-k+1%", "biaxial-{case}-constant"), ("biaxial-{case}", "biaxial-{case}-constant"),
-         ("paper-{case}-refine", "paper-{case}-reference"), ("paper-{case}-refine", "biaxial-{case}"),
-         ("paper-{case}-half-step", "paper-{case}-reference"), ("paper-{case}-half-step", "biaxial-{case}"),
-         ("paper-{case}-unbalanced", "paper-{case}-reference"), ("paper-{case}-unbalanced", "biaxial-{case}"),
-         ("paper-{case}-unbalanced", "paper-{case}-k+1%")]
+PAIRS = [("biaxial-{case}", "paper-{case}-reference"), ("biaxial-{case}", "paper-{case}-check0.05"),
+         ("biaxial-{case}", "paper-{case}-unbalanced"), ("paper-{case}-twin", "paper-{case}-reference"),
+         ("paper-{case}-twin", "biaxial-{case}"), ("paper-{case}-twin", "paper-{case}-unbalanced"),
+         ("paper-{case}-unbalanced", "paper-{case}-reference"),
+         ("paper-{case}-unbalanced", "paper-{case}-check0.05"), ("paper-{case}-unbalanced", "paper-{case}-k+1%"),
+         ("paper-{case}-check0.05", "paper-{case}-reference"), ("paper-{case}-k+1%", "paper-{case}-reference"),
+         ("paper-{case}-k+1%", "paper-{case}-check0.05"), ("biaxial-{case}-constant", "paper-{case}-reference"),
+         ("paper-{case}-constant-k+1%", "biaxial-{case}-constant"),
+         ("paper-{case}-check0.05", "biaxial-{case}-constant"),
+         ("paper-{case}-refine", "paper-{case}-reference"), ("paper-{case}-refine", "paper-{case}-check0.05"),
+         ("paper-{case}-half-step", "paper-{case}-reference"), ("paper-{case}-half-step", "paper-{case}-check0.05")]
 COLUMNS = ["case", "run", "run_files", "against", "against_files", "steps", "wall_s", "dem_passes_per_step", "newton_iterations_mean",
            "carried_steps", "residual_median_post_peak", "l2", "peak", "stress_at_10pc", "bands", "inclinations_deg",
            "dem_passes_per_nominal_step", "newton_iterations_per_nominal_step"]
@@ -70,35 +85,56 @@ def run_or_resume(case, variant):
     return out
 
 
-def describe(folder):
-    e, s = analysis.platen_curve(folder)
-    coords, shear, element = _band_input(folder)
-    bands = analysis.shear_bands(coords, shear, element)
-    r = report.run_record(folder, len(shear))
-    return (e, s), bands, r
+def inclinations(run_dir, files):
+    """A run's band inclinations (degrees from horizontal): from its gauss.h5 where the run folder is
+    here, stored then in the committed folder's bands.json, else read from that file (gauss.h5 is
+    over 100 MB a run and not committed)."""
+    cached = os.path.join(ROOT, files, "bands.json")
+    if not os.path.isfile(os.path.join(ROOT, run_dir, "gauss.h5")):
+        return json.load(open(cached))["inclinations_deg"] if os.path.isfile(cached) else None
+    bands = analysis.shear_bands(*_band_input(os.path.join(ROOT, run_dir)))
+    found = [round(analysis.inclination_from_horizontal(b["angle_deg"]), 1) for b in bands]
+    with open(cached, "w") as f:
+        json.dump({"inclinations_deg": found, "from": f"{run_dir}/gauss.h5, analysis.shear_bands"}, f, indent=1)
+    return found
+
+
+def describe(case, key):
+    """Curve, band inclinations and run record of COMMITTED's key for a case: from the run folder
+    where it is here, else from the committed files."""
+    run_dir, files = os.path.join("runs", key.format(case=case)), COMMITTED[key].format(case=case)
+    folder = os.path.join(ROOT, run_dir if os.path.isfile(os.path.join(ROOT, run_dir, "platen.csv")) else files)
+    if not os.path.isfile(os.path.join(folder, "platen.csv")):
+        return None
+    problem = cases.load(os.path.join(folder, "case.toml")).problem
+    record = report.run_record(folder, 4 * problem.nx * problem.ny)  # 2 x 2 Gauss points per element
+    return analysis.platen_curve(folder), inclinations(run_dir, files), record, run_dir, files
 
 
 def compare(case, run, against):
-    (curve, bands, r), (ref, ref_bands, _) = describe(run), describe(against)
-    if curve[0][-1] < ref[0][-1] - 1e-9:
-        return None  # not (yet) run as far: a half-step run stopped at 4 % has no stress at 10 %
+    """One row of reference.csv, or None where either run is missing or the run stops short."""
+    a, b = describe(case, run), describe(case, against)
+    if a is None or b is None or a[0][0][-1] < b[0][0][-1] - 1e-9:
+        return None  # a half-step run stopped at 4 % has no stress at 10 %
+    (curve, bands, r, run_dir, files), (ref, ref_bands, _, ref_dir, ref_files) = a, b
     err = analysis.curve_errors(ref, curve)
     s10 = float(np.interp(0.1, *curve)) / float(np.interp(0.1, *ref)) - 1
-    files = {os.path.join("runs", k.format(case=case)): v.format(case=case) for k, v in COMMITTED.items()}
-    return {"case": case, "run": run, "run_files": files[run], "against": against, "against_files": files[against], "steps": len(curve[0]), "wall_s": round(r["wall_time_s"]),
-            "dem_passes_per_step": round(r["dem_passes_per_step"], 2),
-            "newton_iterations_mean": round(r["newton_iterations_mean"], 2), "carried_steps": r["carried_steps"],
-            "dem_passes_per_nominal_step": round(r["dem_passes_per_nominal_step"], 2),
-            "newton_iterations_per_nominal_step": round(r["newton_iterations_per_nominal_step"], 2),
-            "residual_median_post_peak": f"{r['residual_median_post_peak']:.3g}", "l2": round(err["l2"], 4),
-            "peak": round(err["peak"], 4), "stress_at_10pc": round(s10, 4),
-            "bands": f"{len(bands)} vs {len(ref_bands)}",
-            "inclinations_deg": " ".join(f"{analysis.inclination_from_horizontal(b['angle_deg']):.0f}" for b in bands)
-            + " vs " + " ".join(f"{analysis.inclination_from_horizontal(b['angle_deg']):.0f}" for b in ref_bands)}
+    row = {"case": case, "run": run_dir, "run_files": files, "against": ref_dir, "against_files": ref_files,
+           "steps": len(curve[0]), "wall_s": round(r["wall_time_s"]),
+           "dem_passes_per_step": round(r["dem_passes_per_step"], 2),
+           "newton_iterations_mean": round(r["newton_iterations_mean"], 2), "carried_steps": r["carried_steps"],
+           "dem_passes_per_nominal_step": round(r["dem_passes_per_nominal_step"], 2),
+           "newton_iterations_per_nominal_step": round(r["newton_iterations_per_nominal_step"], 2),
+           "residual_median_post_peak": f"{r['residual_median_post_peak']:.3g}", "l2": round(err["l2"], 4),
+           "peak": round(err["peak"], 4), "stress_at_10pc": round(s10, 4)}
+    if bands is not None and ref_bands is not None:
+        row["bands"] = f"{len(bands)} vs {len(ref_bands)}"
+        row["inclinations_deg"] = " vs ".join(" ".join(f"{x:.0f}" for x in v) for v in (bands, ref_bands))
+    return row
 
 
 DESCENT_SLOPE = -5e6  # Pa per unit strain: a step steeper than this belongs to the drop as the band forms
-DESCENT_RUNS = ["{case}", "{case}-spread", "{case}-constant", "{case}-constant-spread", "{case}-reference"]
+DESCENT_RUNS = ["{case}", "{case}-twin", "{case}-check0.05", "{case}-spread", "{case}-constant", "{case}-constant-spread", "{case}-reference"]
 
 
 def descent(folder):
@@ -119,7 +155,7 @@ def descent(folder):
             "steepest_kpa_per_step": round(drop.min() / 1e3, 1)}
 
 
-ONSET_RUNS = ["{case}", "{case}-spread", "{case}-constant", "{case}-constant-spread", "{case}-tolerance",
+ONSET_RUNS = ["{case}", "{case}-twin", "{case}-check0.05", "{case}-spread", "{case}-constant", "{case}-constant-spread", "{case}-tolerance",
               "{case}-half-step", "{case}-refine", "{case}-reference"]
 ONSET_AT = (0.015, 0.0175, 0.02, 0.0225, 0.025, 0.0275, 0.03, 0.035, 0.04)
 
@@ -189,14 +225,11 @@ def main(argv=None):
     for case in () if a.compare_only else a.case or ("smooth", "rough"):
         for v in a.run or sorted(VARIANTS):
             run_or_resume(case, v)
-    rows = []
-    for case in ("smooth", "rough"):  # every comparison whose runs exist
-        for pair in PAIRS:
-            run, against = (os.path.join("runs", k.format(case=case)) for k in pair)
-            if all(os.path.isfile(os.path.join(ROOT, d, "platen.csv")) for d in (run, against)):
-                row = compare(case, run, against)
-                if row is not None:
-                    rows.append(row)
+    pairs = [(case, pair) for case in ("smooth", "rough") for pair in PAIRS]
+    rows = [r for case, pair in pairs for r in [compare(case, *pair)] if r is not None]  # those whose runs exist
+    order = {(case, *(os.path.join("runs", k.format(case=case)) for k in pair)): i for i, (case, pair) in enumerate(pairs)}
+    rows = sorted(merged(os.path.join(ROOT, a.csv), rows, ("case", "run", "against")),
+                  key=lambda r: order.get((r["case"], r["run"], r["against"]), len(order)))  # PAIRS' order
     write_rows(a.csv, rows, COLUMNS)
 
 

@@ -135,6 +135,19 @@ def write_csv(path, columns, rows):
         w.writerows(rows)
 
 
+def merged(path, rows, key=("variant",)):
+    """The csv's rows with those just made replaced or added (matched by the columns in key): a row
+    not made this time is kept, also one whose run the code can no longer make (the docs say at which
+    commit it ran), so that re-running one variant does not drop the others' rows."""
+    new = {tuple(r[k] for k in key): r for r in rows}
+    old = []
+    if os.path.isfile(path):
+        with open(path, newline="") as f:
+            old = list(csv.DictReader(f))
+    kept = [new.pop(tuple(r[k] for k in key), r) for r in old]
+    return kept + list(new.values())
+
+
 def _band_input(run_dir):
     g = analysis.load_gauss(run_dir)
     case = cases.load(os.path.join(run_dir, "case.toml"))

@@ -409,3 +409,22 @@ def test_sigterm_stops_a_run_and_its_workers(tmp_path, rve60):
     assert re.search(rf"stopped: stopped by signal SIGTERM during step {last + 1}: results up to step {last} are "
                      rf"valid, checkpoint .*step_{last:06d}", err), err
     assert (tmp_path / "run" / "checkpoint" / f"step_{last:06d}").is_dir()
+
+
+def test_openblas_kernels_are_pinned_for_the_driver_and_the_workers():
+    """OpenBLAS's kernels differ in rounding from CPU to CPU; on an x86 host with AVX2 and FMA the
+    driver and the worker (yade_scripts.dem) load the Haswell ones, and a user's choice is kept."""
+    flags = next((line.split(":", 1)[1].split() for line in open("/proc/cpuinfo") if line.startswith("flags")), [])
+    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_CORETYPE"}
+    env["OPENBLAS_VERBOSE"] = "2"  # OpenBLAS prints the core it chose when it loads
+    expected = "Haswell" if {"avx2", "fma"} <= set(flags) else None
+    for module in ("multiscale", "yade_scripts.dem"):
+        code = f"import {module}, os, numpy; numpy.ones((40, 40)) @ numpy.ones((40, 40)); print(os.environ.get('OPENBLAS_CORETYPE'))"
+        r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env, capture_output=True, text=True, timeout=120)
+        assert r.returncode == 0, r.stderr
+        assert r.stdout.split()[-1] == str(expected), (module, r.stdout)
+        if expected:
+            assert f"Core: {expected}" in r.stdout + r.stderr, (module, r.stdout, r.stderr)
+    chosen = subprocess.run([sys.executable, "-c", "import multiscale, os; print(os.environ['OPENBLAS_CORETYPE'])"],
+                            cwd=ROOT, env=dict(env, OPENBLAS_CORETYPE="Sandybridge"), capture_output=True, text=True)
+    assert chosen.stdout.strip() == "Sandybridge"

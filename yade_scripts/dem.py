@@ -20,6 +20,7 @@ import sys
 # before numpy: a worker forks, so it must not start OpenBLAS's thread pool
 for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_v, "1")
+import multiscale  # noqa: E402,F401  (before numpy too: it pins OpenBLAS's kernels)
 
 import numpy as np  # noqa: E402
 
