@@ -43,9 +43,11 @@ VARIANTS = {
     "half-step": CHECK + ["loading.increment=5e-4", "loading.target=0.04", "output.fields_every=0"],
     # the chaotic spread of the case files' settings: k + 1 %, a change with no physical meaning
     "twin": ["material.dem_steps_per_strain=1.01e5", "output.fields_every=0"],
+    # fewer DEM steps per unit strain: k = 7e4 at p0 (inertial number 7e-4 instead of 5e-4)
+    "k7e4": ["material.dem_steps_per_strain=7e4", "output.fields_every=0"],
 }
-# where each run's small files (platen.csv, case.toml, run_summary.json) are committed; the band
-# columns come from the run's gauss.h5, which is not (rerun this bench to redo them)
+# where each run's small files (platen.csv, case.toml, run_summary.json) are committed, and its band
+# inclinations (bands.json, from the run's gauss.h5, which is not committed)
 COMMITTED = {"biaxial-{case}": "docs/paper/{case}", "paper-{case}-reference": "docs/paper/{case}-reference",
              "paper-{case}-check0.05": "docs/paper/{case}-check0.05",
              "paper-{case}-k+1%": "docs/paper/{case}-spread",
@@ -57,11 +59,13 @@ COMMITTED = {"biaxial-{case}": "docs/paper/{case}", "paper-{case}-reference": "d
              # the case files' settings, run by `--run unbalanced` of commit 2e17860 on the host of the
              # runs above, before they were the case files': against biaxial-{case}, round-off alone
              "paper-{case}-unbalanced": "docs/paper/{case}-unbalanced",
-             "paper-{case}-twin": "docs/paper/{case}-twin"}
+             "paper-{case}-twin": "docs/paper/{case}-twin", "paper-{case}-k7e4": "docs/paper/{case}-k7e4"}
 # (run, against) pairs by COMMITTED's keys
 PAIRS = [("biaxial-{case}", "paper-{case}-reference"), ("biaxial-{case}", "paper-{case}-check0.05"),
          ("biaxial-{case}", "paper-{case}-unbalanced"), ("paper-{case}-twin", "paper-{case}-reference"),
          ("paper-{case}-twin", "biaxial-{case}"), ("paper-{case}-twin", "paper-{case}-unbalanced"),
+         ("paper-{case}-k7e4", "paper-{case}-reference"), ("paper-{case}-k7e4", "biaxial-{case}"),
+         ("paper-{case}-k7e4", "paper-{case}-twin"),
          ("paper-{case}-unbalanced", "paper-{case}-reference"),
          ("paper-{case}-unbalanced", "paper-{case}-check0.05"), ("paper-{case}-unbalanced", "paper-{case}-k+1%"),
          ("paper-{case}-check0.05", "paper-{case}-reference"), ("paper-{case}-k+1%", "paper-{case}-reference"),
@@ -76,12 +80,14 @@ COLUMNS = ["case", "run", "run_files", "against", "against_files", "steps", "wal
 
 
 def run_or_resume(case, variant):
+    """Run (or continue) a variant, then copy its small files to where COMMITTED says."""
     out = os.path.join("runs", f"paper-{case}-{variant}")
     cmd = [sys.executable, "-m", "multiscale", "run", f"cases/biaxial_{case}.toml"]
     cmd += ["--resume", out] if os.path.isfile(os.path.join(ROOT, out, "case.toml")) else ["--out", out]
     for o in VARIANTS[variant]:
         cmd += ["--set", o]
     subprocess.run(cmd, cwd=ROOT, check=True)
+    report.keep_run_files(os.path.join(ROOT, out), os.path.join(ROOT, COMMITTED[f"paper-{{case}}-{variant}"].format(case=case)))
     return out
 
 
@@ -94,6 +100,7 @@ def inclinations(run_dir, files):
         return json.load(open(cached))["inclinations_deg"] if os.path.isfile(cached) else None
     bands = analysis.shear_bands(*_band_input(os.path.join(ROOT, run_dir)))
     found = [round(analysis.inclination_from_horizontal(b["angle_deg"]), 1) for b in bands]
+    os.makedirs(os.path.dirname(cached), exist_ok=True)
     with open(cached, "w") as f:
         json.dump({"inclinations_deg": found, "from": f"{run_dir}/gauss.h5, analysis.shear_bands"}, f, indent=1)
     return found

@@ -41,6 +41,17 @@ def portable_case(path):
     return cases.to_toml(case)
 
 
+def keep_run_files(run_dir, dest):
+    """The small files of a run that are committed (platen.csv, run_summary.json, the portable
+    case.toml) copied to dest; gauss.h5 and the checkpoints stay in the run folder."""
+    os.makedirs(dest, exist_ok=True)
+    for f in ("platen.csv", "run_summary.json"):
+        if os.path.isfile(os.path.join(run_dir, f)):
+            shutil.copyfile(os.path.join(run_dir, f), os.path.join(dest, f))
+    with open(os.path.join(dest, "case.toml"), "w") as f:
+        f.write(portable_case(os.path.join(run_dir, "case.toml")))
+
+
 def dem_passes(run_dir, n_points, dem_steps, increment=None):
     """DEM steps in units of one pass: every RVE once through a nominal load step (k x increment
     strained steps and the one at rest), from the run's case.toml; ``increment`` (default the
@@ -126,13 +137,8 @@ def paper_figures(smooth, rough, element, out, nx=8, width=0.05):
     os.makedirs(out, exist_ok=True)
     runs = {k: v for k, v in (("smooth", smooth), ("rough", rough)) if v and os.path.isfile(os.path.join(v, "platen.csv"))}
     summary = {name: case_summary(d, nx, width) for name, d in runs.items()}
-    for name, d in runs.items():  # the small per-run files, committed beside the figures
-        os.makedirs(os.path.join(out, name), exist_ok=True)
-        for f in ("platen.csv", "run_summary.json"):
-            if os.path.isfile(os.path.join(d, f)):
-                shutil.copyfile(os.path.join(d, f), os.path.join(out, name, f))
-        with open(os.path.join(out, name, "case.toml"), "w") as f:
-            f.write(portable_case(os.path.join(d, "case.toml")))
+    for name, d in runs.items():
+        keep_run_files(d, os.path.join(out, name))
     curves = [(f"FEMxDEM, {n} platens", *analysis.platen_curve(d)) for n, d in runs.items()]
     el_csv = os.path.join(element, "element_test.csv") if element else None
     if el_csv and os.path.isfile(el_csv):

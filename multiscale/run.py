@@ -7,6 +7,7 @@ import time
 
 import numpy as np
 
+import multiscale
 from multiscale import cases, checkpoint, problems, solver
 from multiscale.cases import CaseError
 
@@ -246,7 +247,9 @@ def _write_run_summary(out_dir, material, total, output_seconds, state, growth=N
     every resume with what it changed; the per-step numbers are in the record file."""
     summary = _read_summary(out_dir)
     summary.setdefault("resumes", [])
-    seg = {"run_seconds": total, "output_seconds": output_seconds, "last_step": 0 if state is None else state.step}
+    # runs repeat bit for bit only on the same kind of CPU and OpenBLAS kernels (docs/reliability.md)
+    seg = {"run_seconds": total, "output_seconds": output_seconds, "last_step": 0 if state is None else state.step,
+           "cpu": multiscale.cpuinfo("model name"), "openblas_coretype": os.environ.get("OPENBLAS_CORETYPE", "")}
     t = getattr(material, "timing", None)
     if t:
         seg.update(t, workers=material.n_workers)  # wall_seconds: the driver waiting for RVE trials

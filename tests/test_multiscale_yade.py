@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from conftest import ROOT
+import multiscale
 from multiscale import report
 
 TINY = """
@@ -85,6 +86,8 @@ def test_tiny_case_converges_and_compresses(tiny_case):
     with open(out / "run_summary.json") as f:
         seg = json.load(f)["segments"][-1]
     assert seg["resources"]["last"]["worker_bytes"] > 0 and 0 < seg["load_balance"] <= 1
+    # the kind of machine, by which runs compare bitwise or not (docs/reliability.md)
+    assert seg["cpu"] == multiscale.cpuinfo("model name") and seg["openblas_coretype"] == os.environ.get("OPENBLAS_CORETYPE", "")
     # the machine's own speed, from the same files: a 60-disk DEM step costs well under 1 ms
     assert 0 < report.run_record(str(out), 8)["dem_ms_per_step"] < 1.0
 
