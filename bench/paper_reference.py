@@ -162,8 +162,8 @@ def descent(folder):
             "steepest_kpa_per_step": round(drop.min() / 1e3, 1)}
 
 
-ONSET_RUNS = ["{case}", "{case}-twin", "{case}-check0.05", "{case}-spread", "{case}-constant", "{case}-constant-spread", "{case}-tolerance",
-              "{case}-half-step", "{case}-refine", "{case}-reference"]
+ONSET_RUNS = ["{case}", "{case}-twin", "{case}-unbalanced", "{case}-check0.05", "{case}-spread", "{case}-constant", "{case}-constant-spread", "{case}-tolerance",
+              "{case}-half-step", "{case}-refine", "{case}-k7e4", "{case}-reference"]
 ONSET_AT = (0.015, 0.0175, 0.02, 0.0225, 0.025, 0.0275, 0.03, 0.035, 0.04)
 
 
