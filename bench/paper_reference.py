@@ -13,6 +13,7 @@ their runs are kept (runs/biaxial-<case>-constant, runs/paper-<case>-constant-k+
 """
 import argparse
 import csv
+import functools
 import json
 import os
 import subprocess
@@ -106,6 +107,7 @@ def inclinations(run_dir, files):
     return found
 
 
+@functools.lru_cache(maxsize=None)  # a run is in several pairs; its gauss.h5 is read once
 def describe(case, key):
     """Curve, band inclinations and run record of COMMITTED's key for a case: from the run folder
     where it is here, else from the committed files."""
