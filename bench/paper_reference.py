@@ -123,9 +123,11 @@ def describe(case, key):
 def compare(case, run, against):
     """One row of reference.csv, or None where either run is missing or the run stops short."""
     a, b = describe(case, run), describe(case, against)
-    if a is None or b is None or a[0][0][-1] < b[0][0][-1] - 1e-9:
-        return None  # a half-step run stopped at 4 % has no stress at 10 %
+    if a is None or b is None:
+        return None
     (curve, bands, r, run_dir, files), (ref, ref_bands, _, ref_dir, ref_files) = a, b
+    if curve[0][-1] < ref[0][-1] - 1e-9:
+        return None  # a half-step run stopped at 4 % has no stress at 10 %
     err = analysis.curve_errors(ref, curve)
     s10 = float(np.interp(0.1, *curve)) / float(np.interp(0.1, *ref)) - 1
     row = {"case": case, "run": run_dir, "run_files": files, "against": ref_dir, "against_files": ref_files,

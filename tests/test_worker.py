@@ -13,6 +13,7 @@ import pytest
 
 from bench import fuzz
 from conftest import ROOT, alive_groups
+import multiscale
 from multiscale import cases, protocol
 from multiscale.pool import RvePool, WorkerError, inertial_rate
 
@@ -414,7 +415,7 @@ def test_sigterm_stops_a_run_and_its_workers(tmp_path, rve60):
 def test_openblas_kernels_are_pinned_for_the_driver_and_the_workers():
     """OpenBLAS's kernels differ in rounding from CPU to CPU; on an x86 host with AVX2 and FMA the
     driver and the worker (yade_scripts.dem) load the Haswell ones, and a user's choice is kept."""
-    flags = next((line.split(":", 1)[1].split() for line in open("/proc/cpuinfo") if line.startswith("flags")), [])
+    flags = multiscale.cpuinfo("flags").split()
     env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_CORETYPE"}
     env["OPENBLAS_VERBOSE"] = "2"  # OpenBLAS prints the core it chose when it loads
     expected = "Haswell" if {"avx2", "fma"} <= set(flags) else None
