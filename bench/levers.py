@@ -19,43 +19,59 @@ from multiscale import analysis, report
 BASE = ["problem.nx=2", "problem.ny=4"]
 STEP_TANGENT = ["material.tangent=perturbation", "material.tangent_refresh=step"]
 # before: the paper cases' settings before the levers (no predictor; 1000 relaxation steps at
-# most, a limit no RVE of these runs reached); predictor: the committed settings;
+# most, a limit no RVE of these runs reached); predictor: the paper cases' settings of then;
 # pstep: the perturbation tangent probed once per step (material.tangent_refresh = "step")
-RELAX = ["material.max_relax_steps=1000"]
+# The rows were measured on the case file of then: the constant strain rate (until db299e7) and the
+# quasi-static check at 0.05 (until cab90dd); both are spelled out so that each row can be made again
+LIMIT = ["material.max_relax_steps=1000"]
+THEN = LIMIT + ["material.strain_rate=constant", "material.max_unbalanced=0.05"]
+INERTIAL = LIMIT + ["material.strain_rate=inertial", "material.max_unbalanced=0.05"]
+# the case file's settings since cab90dd (the inertial rate, the check at 0.1)
+NOW = LIMIT + ["material.strain_rate=inertial", "material.max_unbalanced=0.1"]
 VARIANTS = {
-    "before": ["newton.predictor=none"] + RELAX,
-    "predictor": RELAX,
-    "predictor_pstep": RELAX + STEP_TANGENT,
+    "before": ["newton.predictor=none"] + THEN,
+    "predictor": THEN,
+    "predictor_pstep": THEN + STEP_TANGENT,
     # inertial: each RVE's DEM steps per unit strain by its mean stress (material.strain_rate)
-    "inertial": RELAX + ["material.strain_rate=inertial"],
-    "inertial_again": RELAX + ["material.strain_rate=inertial"],  # the same run on today's code and machine
+    "inertial": INERTIAL,
+    "inertial_again": INERTIAL,  # the same run on today's code and machine
     # the chaotic spread: k 1 % higher, a change with no physical meaning
-    "predictor_k+1%": RELAX + ["material.dem_steps_per_strain=1.01e5"],
-    "inertial_k+1%": RELAX + ["material.strain_rate=inertial", "material.dem_steps_per_strain=1.01e5"],
+    "predictor_k+1%": THEN + ["material.dem_steps_per_strain=1.01e5"],
+    "inertial_k+1%": INERTIAL + ["material.dem_steps_per_strain=1.01e5"],
     # the inertial rate with k = 7e4 at p0: I = 7e-4 instead of 5e-4, still under 1e-3
-    "inertial_k7e4": RELAX + ["material.strain_rate=inertial", "material.dem_steps_per_strain=7e4"],
+    "inertial_k7e4": INERTIAL + ["material.dem_steps_per_strain=7e4"],
     # longer Newton corrections: min_dem_steps strained steps (+1 at rest) instead of 2
-    "inertial_corr5": RELAX + ["material.strain_rate=inertial", "material.min_dem_steps=5"],
-    "inertial_corr10": RELAX + ["material.strain_rate=inertial", "material.min_dem_steps=10"],
+    "inertial_corr5": INERTIAL + ["material.min_dem_steps=5"],
+    "inertial_corr10": INERTIAL + ["material.min_dem_steps=10"],
     # an iterate under residual_rtol (1e-2) is taken even while its correction still moves it
-    "inertial_in_balance": RELAX + ["material.strain_rate=inertial", "newton.accept_in_balance=true"],
-    "inertial_in_balance_k+1%": RELAX + ["material.strain_rate=inertial", "newton.accept_in_balance=true",
-                                         "material.dem_steps_per_strain=1.01e5"],
+    "inertial_in_balance": INERTIAL + ["newton.accept_in_balance=true"],
+    "inertial_in_balance_k+1%": INERTIAL + ["newton.accept_in_balance=true", "material.dem_steps_per_strain=1.01e5"],
     # plain Newton corrections: Aitken's factor fitted on noisy residuals before the peak
-    "inertial_plain": RELAX + ["material.strain_rate=inertial", "newton.acceleration=none"],
+    "inertial_plain": INERTIAL + ["newton.acceleration=none"],
     # a looser quasi-static check: an RVE relaxes after a trial only while its unbalanced-force ratio
     # is above 0.1 (the paper cases: 0.05)
-    "inertial_unbalanced0.1": RELAX + ["material.strain_rate=inertial", "material.max_unbalanced=0.1"],
-    "inertial_unbalanced0.1_k+1%": RELAX + ["material.strain_rate=inertial", "material.max_unbalanced=0.1",
-                                            "material.dem_steps_per_strain=1.01e5"],
-    "predictor_pstep_residual": RELAX + STEP_TANGENT + ["newton.criterion=residual", "newton.residual_cap=0.1"],
-    "reference": ["material.trial_mode=rollback", "material.tangent=perturbation", "loading.increment=5e-4",
+    "inertial_unbalanced0.1": NOW,
+    "inertial_unbalanced0.1_k+1%": NOW + ["material.dem_steps_per_strain=1.01e5"],
+    # the case files' settings since cab90dd, on this session's host (inertial_unbalanced0.1 ran on another)
+    "now": NOW,
+    # a looser displacement tolerance (2e-2 of a nominal step's displacement, the case files: 1e-2), alone
+    # and with k = 7e4 at p0, on the case files' settings
+    "now_rtol2e-2": NOW + ["newton.displacement_rtol=2e-2"],
+    "now_rtol2e-2_k+1%": NOW + ["newton.displacement_rtol=2e-2", "material.dem_steps_per_strain=1.01e5"],
+    "now_k7e4": NOW + ["material.dem_steps_per_strain=7e4"],
+    "now_k7e4_rtol2e-2": NOW + ["material.dem_steps_per_strain=7e4", "newton.displacement_rtol=2e-2"],
+    # an iterate in balance whose correction stopped shrinking ends the step (newton.accept_stalled)
+    "now_stalled": NOW + ["newton.accept_stalled=true"],
+    "now_stalled_k+1%": NOW + ["newton.accept_stalled=true", "material.dem_steps_per_strain=1.01e5"],
+    "predictor_pstep_residual": THEN + STEP_TANGENT + ["newton.criterion=residual", "newton.residual_cap=0.1"],
+    "reference": THEN[1:] + ["material.trial_mode=rollback", "material.tangent=perturbation", "loading.increment=5e-4",
                   "newton.displacement_rtol=5e-3", "newton.carry_after=16"],
 }
 COLUMNS = ["variant", "overrides", "status", "wall_s", "steps", "dem_passes_per_step", "newton_iterations_mean",
            "newton_iterations_post_peak", "carried_steps", "cutbacks", "residual_median_post_peak", "residual_max",
            "peak_kpa", "stress_at_10pc_kpa", "l2_vs_reference", "peak_vs_reference", "l2_vs_predictor",
-           "peak_vs_predictor", "at_10pc_vs_predictor"]
+           "peak_vs_predictor", "at_10pc_vs_predictor", "l2_vs_now", "at_10pc_vs_now"]
+NOW_BASE = "now"  # the case files' settings: what the now_ variants are measured against
 
 
 def main(argv=None):
@@ -66,7 +82,7 @@ def main(argv=None):
     a = ap.parse_args(argv)
     names = a.only or list(VARIANTS)
     runs = {n: run_variant(n, VARIANTS[n], a.out, "cases/biaxial_smooth.toml", base=BASE) for n in names}
-    ref_curve, base_curve = (finished_curve(a.out, n) for n in ("reference", "predictor"))
+    ref_curve, base_curve, now_curve = (finished_curve(a.out, n) for n in ("reference", "predictor", NOW_BASE))
     rows = []
     for n, (folder, status, wall) in runs.items():
         row = {"variant": n, "overrides": " ".join(VARIANTS[n]), "status": status, "wall_s": round(wall, 1)}
@@ -91,6 +107,11 @@ def main(argv=None):
                 if reached:
                     at = float(np.interp(0.1, e, s)) / float(np.interp(0.1, *base_curve)) - 1
                     row["at_10pc_vs_predictor"] = round(at, 4)
+            if now_curve is not None and n.startswith("now_"):
+                err = analysis.curve_errors(now_curve, (e, s))
+                row["l2_vs_now"] = round(err["l2"], 4)
+                if reached:
+                    row["at_10pc_vs_now"] = round(float(np.interp(0.1, e, s)) / float(np.interp(0.1, *now_curve)) - 1, 4)
         rows.append(row)
         print(", ".join(f"{k} {row.get(k, '')}" for k in COLUMNS))
     os.makedirs(os.path.dirname(a.csv), exist_ok=True)

@@ -46,6 +46,8 @@ VARIANTS = {
     "twin": ["material.dem_steps_per_strain=1.01e5", "output.fields_every=0"],
     # fewer DEM steps per unit strain: k = 7e4 at p0 (inertial number 7e-4 instead of 5e-4)
     "k7e4": ["material.dem_steps_per_strain=7e4", "output.fields_every=0"],
+    # its chaotic spread: k = 7e4 + 1 %
+    "k7e4-twin": ["material.dem_steps_per_strain=7.07e4", "output.fields_every=0"],
 }
 # where each run's small files (platen.csv, case.toml, run_summary.json) are committed, and its band
 # inclinations (bands.json, from the run's gauss.h5, which is not committed)
@@ -60,13 +62,16 @@ COMMITTED = {"biaxial-{case}": "docs/paper/{case}", "paper-{case}-reference": "d
              # the case files' settings, run by `--run unbalanced` of commit 2e17860 on the host of the
              # runs above, before they were the case files': against biaxial-{case}, round-off alone
              "paper-{case}-unbalanced": "docs/paper/{case}-unbalanced",
-             "paper-{case}-twin": "docs/paper/{case}-twin", "paper-{case}-k7e4": "docs/paper/{case}-k7e4"}
+             "paper-{case}-twin": "docs/paper/{case}-twin", "paper-{case}-k7e4": "docs/paper/{case}-k7e4",
+             "paper-{case}-k7e4-twin": "docs/paper/{case}-k7e4-twin"}
 # (run, against) pairs by COMMITTED's keys
 PAIRS = [("biaxial-{case}", "paper-{case}-reference"), ("biaxial-{case}", "paper-{case}-check0.05"),
          ("biaxial-{case}", "paper-{case}-unbalanced"), ("paper-{case}-twin", "paper-{case}-reference"),
          ("paper-{case}-twin", "biaxial-{case}"), ("paper-{case}-twin", "paper-{case}-unbalanced"),
          ("paper-{case}-k7e4", "paper-{case}-reference"), ("paper-{case}-k7e4", "biaxial-{case}"),
-         ("paper-{case}-k7e4", "paper-{case}-twin"),
+         ("paper-{case}-k7e4", "paper-{case}-twin"), ("paper-{case}-k7e4-twin", "paper-{case}-reference"),
+         ("paper-{case}-k7e4-twin", "paper-{case}-k7e4"), ("paper-{case}-k7e4-twin", "biaxial-{case}"),
+         ("paper-{case}-k7e4-twin", "paper-{case}-twin"),
          ("paper-{case}-unbalanced", "paper-{case}-reference"),
          ("paper-{case}-unbalanced", "paper-{case}-check0.05"), ("paper-{case}-unbalanced", "paper-{case}-k+1%"),
          ("paper-{case}-check0.05", "paper-{case}-reference"), ("paper-{case}-k+1%", "paper-{case}-reference"),
@@ -167,7 +172,7 @@ def descent(folder):
 
 
 ONSET_RUNS = ["{case}", "{case}-twin", "{case}-unbalanced", "{case}-check0.05", "{case}-spread", "{case}-constant", "{case}-constant-spread", "{case}-tolerance",
-              "{case}-half-step", "{case}-refine", "{case}-k7e4", "{case}-reference"]
+              "{case}-half-step", "{case}-refine", "{case}-k7e4", "{case}-k7e4-twin", "{case}-reference"]
 ONSET_AT = (0.015, 0.0175, 0.02, 0.0225, 0.025, 0.0275, 0.03, 0.035, 0.04)
 
 

@@ -19,12 +19,13 @@ import tempfile
 
 import numpy as np
 
-from multiscale import analysis
+from multiscale import analysis, cases
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 OVERRIDES = ["problem.nx=2", "problem.ny=4", "loading.target=0.03",
              "output.fields_every=0", "output.checkpoint_every=0", "output.gauss_every=0"]
-PERTURBATIONS = {"k+1%": ["material.dem_steps_per_strain=1.01e5"], "k-1%": ["material.dem_steps_per_strain=0.99e5"]}
+K = cases.load(os.path.join(ROOT, "cases", "biaxial_smooth.toml")).material.dem_steps_per_strain  # the case file's k
+PERTURBATIONS = {f"k{sign}1%": [f"material.dem_steps_per_strain={K * (1 + f):g}"] for sign, f in (("+", 0.01), ("-", -0.01))}
 MARGIN = 1.5
 OUT = os.path.join(ROOT, "tests", "data", "reduced_curve.json")
 EARLY = 0.01  # the first 1 % of axial strain

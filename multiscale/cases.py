@@ -192,6 +192,10 @@ class Newton:
     # moves it: it is in balance, and past that the corrections chase the DEM's noise along soft
     # directions (docs/speed_accuracy.md, section 4)
     accept_in_balance: bool = field(_b(False))
+    # opt-in: accept an iterate under residual_rtol whose correction is no smaller than the last one:
+    # the iteration has stopped contracting, and what the next corrections would do is drift along a
+    # soft direction with the DEM's noise (what carry_after otherwise takes, later and flagged)
+    accept_stalled: bool = field(_b(False))
     # "residual": in balance (residual tolerance above) and the correction under displacement_rtol;
     # "displacement": the correction alone, as in Guo & Zhao's code, with the residual under
     # residual_cap (past the peak the DEM's own scatter keeps it above residual_rtol)

@@ -94,7 +94,7 @@ def _diagnostic(material, key, reduce, default):
 
 # ---------------------------------------------------------------- acceptance
 
-def accepts(settings, it, residual, du_rel, floor, carry_from):
+def accepts(settings, it, residual, du_rel, floor, carry_from, du_last=np.inf):
     """(balanced, carried) of the iterate just evaluated.
 
     "residual": in balance when the correction is below displacement_rtol and the relative
@@ -102,7 +102,9 @@ def accepts(settings, it, residual, du_rel, floor, carry_from):
     residual_cap. "displacement" (the paper's criterion): the iterate no longer moves and its
     residual, the DEM's chaotic response to tiny strain changes, is under residual_cap.
     accept_in_balance (opt-in): an iterate under residual_rtol itself is balanced however much the
-    correction would still move it.
+    correction would still move it. accept_stalled (opt-in): one under residual_rtol whose correction
+    du_rel is no smaller than the last iterate's (du_last) is balanced: the iteration stopped
+    contracting in balance.
     carried (opt-in, as in the original code past the peak): from iteration carry_after on, an
     iterate under the cap is taken and flagged; iterating on beyond that (rather than cutting
     back) lets an RVE collapse that the committed state holds play out."""
@@ -110,7 +112,8 @@ def accepts(settings, it, residual, du_rel, floor, carry_from):
     moved_little = du_rel < settings.displacement_rtol
     limit = settings.residual_cap if settings.criterion == "displacement" else tolerance
     balanced = it > 0 and ((moved_little and residual < limit)
-                           or (settings.accept_in_balance and residual < settings.residual_rtol))
+                           or (residual < settings.residual_rtol
+                               and (settings.accept_in_balance or (settings.accept_stalled and du_rel >= du_last))))
     carried = (not balanced and settings.carry_imbalance and it >= carry_from - 1
                and residual < settings.residual_cap)
     return balanced, carried
@@ -189,7 +192,7 @@ def newton_step(model, material, increment, settings, on_iteration=None, step=0,
     predicted = predictor is not None
     model.du.x.array[:] = predictor if predicted else 0.0
     model.set_load(increment, load + increment)
-    dem_steps, reference, res, floor = 0, None, np.inf, 0.0
+    dem_steps, reference, res, floor, du_last = 0, None, np.inf, 0.0, np.inf
     accel = acceleration(settings)
     carry_from = min(settings.carry_after or settings.max_iterations, settings.max_iterations)
 
@@ -225,7 +228,7 @@ def newton_step(model, material, increment, settings, on_iteration=None, step=0,
             floor = np.linalg.norm(model.free_residual - previous) / f_int if same and f_int > 0 else 0.0
         # du is the state the material was evaluated at; accept it when the criterion does
         # (no extra DEM evaluation)
-        balanced, carried = accepts(settings, it + predicted, res, du_rel, floor, carry_from + predicted)
+        balanced, carried = accepts(settings, it + predicted, res, du_rel, floor, carry_from + predicted, du_last)
         if balanced or carried:
             return StepResult(True, it + 1, res, dem_steps, carried=carried, stress=stress, floor=floor,
                               residual_vector=model.free_residual.copy())
@@ -235,6 +238,7 @@ def newton_step(model, material, increment, settings, on_iteration=None, step=0,
             reference = max(res, 1e-300)
         elif it > 1 - predicted and res > settings.divergence_factor * reference:
             return failed(it, f"residual diverged ({res:.3e} > {settings.divergence_factor:g} x {reference:.3e})")
+        du_last = du_rel if it > 0 or predicted else np.inf  # iteration 0's correction is the load's own
         x = model.du.x.array
         x[:] = x - delta if it == 0 and not predicted else accel.next_iterate(x, delta)
     return failed(settings.max_iterations - 1,

@@ -314,6 +314,46 @@ def test_accept_in_balance_takes_an_iterate_under_residual_rtol_that_still_moves
     assert all(r["residual"] < 1e-3 and r["carried"] == 0 and r["newton_iterations"] < 15 for r in results["true"])
 
 
+class Noisy(StiffTangent):
+    """StiffTangent with a seeded random stress of 20 Pa on top: past a few corrections the
+    residual stays at that noise and the corrections stop shrinking, as the DEM's do in balance."""
+
+    def __init__(self, n, p):
+        super().__init__(n, p)
+        self.rng = np.random.default_rng(7)
+
+    def evaluate(self, de):
+        s, D = super().evaluate(de)
+        return s + 20.0 * self.rng.standard_normal(s.shape), D
+
+
+def test_accept_stalled_takes_an_iterate_in_balance_whose_correction_stopped_shrinking():
+    """newton.accept_stalled: under residual_rtol, a correction no smaller than the last one ends the
+    step; a shrinking one, or one above residual_rtol, does not. Off, a noisy material's steps never
+    meet a displacement tolerance out of reach; on, each is taken in balance."""
+    n = solver.NewtonSettings(criterion="displacement", residual_rtol=1e-2, displacement_rtol=1e-2, residual_cap=0.1)
+    on = dataclasses.replace(n, accept_stalled=True)
+    assert solver.accepts(on, 2, 5e-3, 0.03, 0.0, 30, du_last=0.02)[0]
+    assert not solver.accepts(n, 2, 5e-3, 0.03, 0.0, 30, du_last=0.02)[0]
+    assert not solver.accepts(on, 2, 5e-3, 0.03, 0.0, 30, du_last=0.04)[0]  # still contracting
+    assert not solver.accepts(on, 2, 2e-2, 0.03, 0.0, 30, du_last=0.02)[0]  # not in balance
+    assert not solver.accepts(on, 1, 5e-3, 0.03, 0.0, 30)[0]  # nothing to compare the first correction with
+    settings = {}
+    for flag in ("false", "true"):
+        case = tiny("loading.target=0.002", "newton.residual_rtol=1e-3", "newton.displacement_rtol=1e-12",
+                    "newton.max_iterations=20", "newton.max_cutbacks=0", "newton.criterion=displacement",
+                    "newton.residual_cap=0.5", f"newton.accept_stalled={flag}")
+        problem, model = build_problem(case)
+        try:
+            settings[flag] = solver.run(problem, model, Noisy(model.n_points, 1e5), case.newton, 1e-3,
+                                        target=0.002).records
+        except solver.ConvergenceError:
+            settings[flag] = None
+    assert settings["false"] is None
+    assert [r["step"] for r in settings["true"]] == [1, 2]
+    assert all(r["residual"] < 1e-3 and r["carried"] == 0 and r["newton_iterations"] < 20 for r in settings["true"])
+
+
 def test_carried_imbalance_is_opt_in_flagged_and_capped(tmp_path):
     base = ("loading.target=0.002", "newton.acceleration=none", "newton.residual_rtol=1e-9",
             "newton.displacement_rtol=1e-9", "newton.max_iterations=3", "newton.max_cutbacks=0")
