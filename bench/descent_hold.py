@@ -12,9 +12,10 @@ From a run's last checkpoint (just before the drop) two experiments, each from t
 
 The committed experiments (docs/paper/descent/, each hold.csv copied from its run folder):
     python -m multiscale run cases/biaxial_smooth.toml --workers 2 --set loading.target=0.026 \
-        --set output.fields_every=0 --set material.max_unbalanced=0.05 --out runs/hold/smooth-base
-(the quasi-static check of the run they start from, docs/paper/smooth-check0.05; the case files have
-0.1 since)
+        --set output.fields_every=0 --set material.max_unbalanced=0.05 --set material.dem_steps_per_strain=1e5 \
+        --set newton.accept_stalled=false --out runs/hold/smooth-base
+(the settings of the run they start from, docs/paper/smooth-check0.05; the case files have the check
+at 0.1, k = 7e4 and accept_stalled since)
     python -m bench.descent_hold runs/hold/smooth-base --holds 8 --load-steps 14 --out runs/hold/smooth-tol1e-2
     python -m bench.descent_hold runs/hold/smooth-base --holds 0 --load-steps 40 --increment 1.25e-4 \
         --tolerance 3e-2 --out runs/hold/smooth-tol3e-2-h1.25e-4      (and 56 steps of 6.25e-5)

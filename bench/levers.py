@@ -21,12 +21,13 @@ STEP_TANGENT = ["material.tangent=perturbation", "material.tangent_refresh=step"
 # before: the paper cases' settings before the levers (no predictor; 1000 relaxation steps at
 # most, a limit no RVE of these runs reached); predictor: the paper cases' settings of then;
 # pstep: the perturbation tangent probed once per step (material.tangent_refresh = "step")
-# The rows were measured on the case file of then: the constant strain rate (until db299e7) and the
-# quasi-static check at 0.05 (until cab90dd); both are spelled out so that each row can be made again
-LIMIT = ["material.max_relax_steps=1000"]
+# The rows were measured on the case file of then: the constant strain rate (until db299e7), the
+# quasi-static check at 0.05 (until cab90dd), k = 1e5 and no accept_stalled (until the case files took
+# 7e4 and it); all are spelled out so that each row can be made again
+LIMIT = ["material.max_relax_steps=1000", "material.dem_steps_per_strain=1e5", "newton.accept_stalled=false"]
 THEN = LIMIT + ["material.strain_rate=constant", "material.max_unbalanced=0.05"]
 INERTIAL = LIMIT + ["material.strain_rate=inertial", "material.max_unbalanced=0.05"]
-# the case file's settings since cab90dd (the inertial rate, the check at 0.1)
+# the case files' settings from cab90dd (the inertial rate, the check at 0.1) to k = 7e4
 NOW = LIMIT + ["material.strain_rate=inertial", "material.max_unbalanced=0.1"]
 VARIANTS = {
     "before": ["newton.predictor=none"] + THEN,

@@ -6,8 +6,9 @@ Runs (each resumable: an interrupted run continues from its checkpoint with unch
 The fast run is the one `make paper` wrote (runs/biaxial-<case>). Distances (docs/paper/reference.csv;
 a pair whose runs are not here keeps its row): relative L2 over the curve, peak, stress at 10 %, band
 count and inclination, each of a run against the reference, and the spread: the fast settings with
-1 % more DEM steps per unit strain, a change with no physical meaning, against the fast run ("twin"
-for the case files' settings, "k+1%" for those of the quasi-static check at 0.05, see CHECK). The fast
+1 % more DEM steps per unit strain, a change with no physical meaning, against the fast run ("k7e4-twin"
+against "k7e4", the case files' k without accept_stalled; "twin" against "k1e5", the settings before;
+"k+1%" for those of the quasi-static check at 0.05, see CHECK). The fast
 settings before the inertial strain rate (material.strain_rate = "constant") are compared too, where
 their runs are kept (runs/biaxial-<case>-constant, runs/paper-<case>-constant-k+1%).
 """
@@ -28,7 +29,11 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 # The runs committed under docs/paper were made with the quasi-static check at 0.05, the case files'
 # value before commit cab90dd (0.1 since, measured against them): each of those variants keeps 0.05,
 # so that its committed files can be made again; "check0.05" is the fast run of then
-CHECK = ["material.max_unbalanced=0.05"]
+# Likewise every run committed before the case files took k = 7e4 and newton.accept_stalled ran at
+# k = 1e5 with it off: BEFORE keeps them; "k1e5" is the make paper run of then (docs/paper/<case>-k1e5)
+BEFORE = ["material.dem_steps_per_strain=1e5", "newton.accept_stalled=false"]
+CHECK = BEFORE + ["material.max_unbalanced=0.05"]
+NO_STALL = BEFORE[1:]
 VARIANTS = {
     # half the load step, twice the Newton tolerance, no carried imbalance before iteration 16, and
     # every RVE at k (the strain rate the fast settings raise where an RVE's pressure allows)
@@ -42,12 +47,14 @@ VARIANTS = {
     # smooth half-step run was then resumed to 10 % with --set loading.target=0.1: docs/paper.md)
     "tolerance": CHECK + ["newton.displacement_rtol=5e-3", "loading.target=0.04", "output.fields_every=0"],
     "half-step": CHECK + ["loading.increment=5e-4", "loading.target=0.04", "output.fields_every=0"],
-    # the chaotic spread of the case files' settings: k + 1 %, a change with no physical meaning
-    "twin": ["material.dem_steps_per_strain=1.01e5", "output.fields_every=0"],
+    # the make paper run at k = 1e5 (commit ccec6fd), and its chaotic spread: k + 1 %, a change with no
+    # physical meaning
+    "k1e5": BEFORE,
+    "twin": NO_STALL + ["material.dem_steps_per_strain=1.01e5", "output.fields_every=0"],
     # fewer DEM steps per unit strain: k = 7e4 at p0 (inertial number 7e-4 instead of 5e-4)
-    "k7e4": ["material.dem_steps_per_strain=7e4", "output.fields_every=0"],
+    "k7e4": NO_STALL + ["material.dem_steps_per_strain=7e4", "output.fields_every=0"],
     # its chaotic spread: k = 7e4 + 1 %
-    "k7e4-twin": ["material.dem_steps_per_strain=7.07e4", "output.fields_every=0"],
+    "k7e4-twin": NO_STALL + ["material.dem_steps_per_strain=7.07e4", "output.fields_every=0"],
 }
 # where each run's small files (platen.csv, case.toml, run_summary.json) are committed, and its band
 # inclinations (bands.json, from the run's gauss.h5, which is not committed)
@@ -63,14 +70,19 @@ COMMITTED = {"biaxial-{case}": "docs/paper/{case}", "paper-{case}-reference": "d
              # runs above, before they were the case files': against biaxial-{case}, round-off alone
              "paper-{case}-unbalanced": "docs/paper/{case}-unbalanced",
              "paper-{case}-twin": "docs/paper/{case}-twin", "paper-{case}-k7e4": "docs/paper/{case}-k7e4",
-             "paper-{case}-k7e4-twin": "docs/paper/{case}-k7e4-twin"}
+             "paper-{case}-k7e4-twin": "docs/paper/{case}-k7e4-twin",
+             # the make paper run at k = 1e5 without accept_stalled (commit ccec6fd)
+             "paper-{case}-k1e5": "docs/paper/{case}-k1e5"}
 # (run, against) pairs by COMMITTED's keys
-PAIRS = [("biaxial-{case}", "paper-{case}-reference"), ("biaxial-{case}", "paper-{case}-check0.05"),
-         ("biaxial-{case}", "paper-{case}-unbalanced"), ("paper-{case}-twin", "paper-{case}-reference"),
-         ("paper-{case}-twin", "biaxial-{case}"), ("paper-{case}-twin", "paper-{case}-unbalanced"),
-         ("paper-{case}-k7e4", "paper-{case}-reference"), ("paper-{case}-k7e4", "biaxial-{case}"),
+PAIRS = [("biaxial-{case}", "paper-{case}-reference"), ("biaxial-{case}", "paper-{case}-k7e4"),
+         ("biaxial-{case}", "paper-{case}-k7e4-twin"), ("biaxial-{case}", "paper-{case}-k1e5"),
+         ("biaxial-{case}", "paper-{case}-twin"),
+         ("paper-{case}-k1e5", "paper-{case}-reference"), ("paper-{case}-k1e5", "paper-{case}-check0.05"),
+         ("paper-{case}-k1e5", "paper-{case}-unbalanced"), ("paper-{case}-twin", "paper-{case}-reference"),
+         ("paper-{case}-twin", "paper-{case}-k1e5"), ("paper-{case}-twin", "paper-{case}-unbalanced"),
+         ("paper-{case}-k7e4", "paper-{case}-reference"), ("paper-{case}-k7e4", "paper-{case}-k1e5"),
          ("paper-{case}-k7e4", "paper-{case}-twin"), ("paper-{case}-k7e4-twin", "paper-{case}-reference"),
-         ("paper-{case}-k7e4-twin", "paper-{case}-k7e4"), ("paper-{case}-k7e4-twin", "biaxial-{case}"),
+         ("paper-{case}-k7e4-twin", "paper-{case}-k7e4"), ("paper-{case}-k7e4-twin", "paper-{case}-k1e5"),
          ("paper-{case}-k7e4-twin", "paper-{case}-twin"),
          ("paper-{case}-unbalanced", "paper-{case}-reference"),
          ("paper-{case}-unbalanced", "paper-{case}-check0.05"), ("paper-{case}-unbalanced", "paper-{case}-k+1%"),
@@ -150,7 +162,7 @@ def compare(case, run, against):
 
 
 DESCENT_SLOPE = -5e6  # Pa per unit strain: a step steeper than this belongs to the drop as the band forms
-DESCENT_RUNS = ["{case}", "{case}-twin", "{case}-check0.05", "{case}-spread", "{case}-constant", "{case}-constant-spread", "{case}-reference"]
+DESCENT_RUNS = ["{case}", "{case}-k1e5", "{case}-twin", "{case}-k7e4", "{case}-k7e4-twin", "{case}-check0.05", "{case}-spread", "{case}-constant", "{case}-constant-spread", "{case}-reference"]
 
 
 def descent(folder):
@@ -171,7 +183,7 @@ def descent(folder):
             "steepest_kpa_per_step": round(drop.min() / 1e3, 1)}
 
 
-ONSET_RUNS = ["{case}", "{case}-twin", "{case}-unbalanced", "{case}-check0.05", "{case}-spread", "{case}-constant", "{case}-constant-spread", "{case}-tolerance",
+ONSET_RUNS = ["{case}", "{case}-k1e5", "{case}-twin", "{case}-unbalanced", "{case}-check0.05", "{case}-spread", "{case}-constant", "{case}-constant-spread", "{case}-tolerance",
               "{case}-half-step", "{case}-refine", "{case}-k7e4", "{case}-k7e4-twin", "{case}-reference"]
 ONSET_AT = (0.015, 0.0175, 0.02, 0.0225, 0.025, 0.0275, 0.03, 0.035, 0.04)
 
