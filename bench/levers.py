@@ -24,7 +24,8 @@ STEP_TANGENT = ["material.tangent=perturbation", "material.tangent_refresh=step"
 # The rows were measured on the case file of then: the constant strain rate (until db299e7), the
 # quasi-static check at 0.05 (until cab90dd), k = 1e5 and no accept_stalled (until the case files took
 # 7e4 and it); all are spelled out so that each row can be made again
-LIMIT = ["material.max_relax_steps=1000", "material.dem_steps_per_strain=1e5", "newton.accept_stalled=false"]
+PINNED = ["material.dem_steps_per_strain=1e5", "newton.accept_stalled=false"]
+LIMIT = ["material.max_relax_steps=1000"] + PINNED
 THEN = LIMIT + ["material.strain_rate=constant", "material.max_unbalanced=0.05"]
 INERTIAL = LIMIT + ["material.strain_rate=inertial", "material.max_unbalanced=0.05"]
 # the case files' settings from cab90dd (the inertial rate, the check at 0.1) to k = 7e4
@@ -65,7 +66,7 @@ VARIANTS = {
     "now_stalled": NOW + ["newton.accept_stalled=true"],
     "now_stalled_k+1%": NOW + ["newton.accept_stalled=true", "material.dem_steps_per_strain=1.01e5"],
     "predictor_pstep_residual": THEN + STEP_TANGENT + ["newton.criterion=residual", "newton.residual_cap=0.1"],
-    "reference": THEN[1:] + ["material.trial_mode=rollback", "material.tangent=perturbation", "loading.increment=5e-4",
+    "reference": PINNED + ["material.strain_rate=constant", "material.max_unbalanced=0.05", "material.trial_mode=rollback", "material.tangent=perturbation", "loading.increment=5e-4",
                   "newton.displacement_rtol=5e-3", "newton.carry_after=16"],
 }
 COLUMNS = ["variant", "overrides", "status", "wall_s", "steps", "dem_passes_per_step", "newton_iterations_mean",
@@ -106,17 +107,21 @@ def main(argv=None):
                 err = analysis.curve_errors(base_curve, (e, s))
                 row.update(l2_vs_predictor=round(err["l2"], 4), peak_vs_predictor=round(err["peak"], 4))
                 if reached:
-                    at = float(np.interp(0.1, e, s)) / float(np.interp(0.1, *base_curve)) - 1
-                    row["at_10pc_vs_predictor"] = round(at, 4)
+                    row["at_10pc_vs_predictor"] = at_10pc((e, s), base_curve)
             if now_curve is not None and n.startswith("now_"):
                 err = analysis.curve_errors(now_curve, (e, s))
                 row["l2_vs_now"] = round(err["l2"], 4)
                 if reached:
-                    row["at_10pc_vs_now"] = round(float(np.interp(0.1, e, s)) / float(np.interp(0.1, *now_curve)) - 1, 4)
+                    row["at_10pc_vs_now"] = at_10pc((e, s), now_curve)
         rows.append(row)
         print(", ".join(f"{k} {row.get(k, '')}" for k in COLUMNS))
     os.makedirs(os.path.dirname(a.csv), exist_ok=True)
     write_csv(a.csv, COLUMNS, merged(a.csv, rows))
+
+
+def at_10pc(curve, against):
+    """Relative difference of the stress at 10 % of axial strain."""
+    return round(float(np.interp(0.1, *curve)) / float(np.interp(0.1, *against)) - 1, 4)
 
 
 def finished_curve(out_root, name):

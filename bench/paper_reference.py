@@ -31,9 +31,9 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 # so that its committed files can be made again; "check0.05" is the fast run of then
 # Likewise every run committed before the case files took k = 7e4 and newton.accept_stalled ran at
 # k = 1e5 with it off: BEFORE keeps them; "k1e5" is the make paper run of then (docs/paper/<case>-k1e5)
-BEFORE = ["material.dem_steps_per_strain=1e5", "newton.accept_stalled=false"]
+NO_STALL = ["newton.accept_stalled=false"]
+BEFORE = ["material.dem_steps_per_strain=1e5"] + NO_STALL
 CHECK = BEFORE + ["material.max_unbalanced=0.05"]
-NO_STALL = BEFORE[1:]
 VARIANTS = {
     # half the load step, twice the Newton tolerance, no carried imbalance before iteration 16, and
     # every RVE at k (the strain rate the fast settings raise where an RVE's pressure allows)
