@@ -91,6 +91,8 @@ def save_checkpoint(directory, model, material, state):
     os.rename(tmp, final)
     for old in sorted(_complete_checkpoints(directory))[:-2]:
         shutil.rmtree(os.path.join(directory, old), ignore_errors=True)
+    # go on from the files, as a resume from them would: the same numbers, resumed or not
+    material.load_state(final)
     return final
 
 

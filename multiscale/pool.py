@@ -206,20 +206,22 @@ class RvePool(Material):
                                      "wall_seconds", "commit_seconds"), 0.0)
         # trial_seconds_max: the slowest worker's time summed over trials (the wait), beside
         # trial_seconds summed over workers: their ratio over n_workers is the load balance
-        self.timing.update(trials=0, commits=0, skipped=0, trial_seconds_max=0.0, rebalances=0)
+        self.timing.update(trials=0, commits=0, skipped=0, trial_seconds_max=0.0, rebalances=0, respawns=0,
+                           respawn_seconds=0.0)
         self._rid = 0
         self._closed = False
         self._trial = None
         self._fresh = True  # the next trial must start from the committed state
+        self._launch = (host, start_timeout, python or sys.executable)  # what _restart starts again
+        self._stepping = {"dem_steps_per_strain": self.k, "min_dem_steps": self.min_steps,
+                          "max_unbalanced": self.max_unbalanced, "max_relax_steps": self.max_relax_steps,
+                          "skip_below": self.skip_below, "tangent_refresh": tangent_refresh,
+                          "probe_strain": self.probe_strain if tangent == "perturbation" else 0.0}
         try:
-            self._start(host, start_timeout, python or sys.executable)
-            stepping = {"dem_steps_per_strain": self.k, "min_dem_steps": self.min_steps,
-                        "max_unbalanced": self.max_unbalanced, "max_relax_steps": self.max_relax_steps,
-                        "skip_below": self.skip_below, "tangent_refresh": tangent_refresh,
-                        "probe_strain": self.probe_strain if tangent == "perturbation" else 0.0}
+            self._start(*self._launch)
             try:
-                reply = self._gather(self._scatter("load", [(dict(stepping, paths=[paths[i] for i in part]), None)
-                                                            for part in self.parts]))
+                reply = self._gather(self._scatter("load", [(dict(self._stepping, paths=[paths[i] for i in part]),
+                                                             None) for part in self.parts]))
             except WorkerError as exc:
                 bad = [r for r in exc.reports if r.startswith("load: ") and " is not a " in r]
                 if bad:  # the packing, not the worker: a ValueError, as an unstable time step is
@@ -498,14 +500,11 @@ class RvePool(Material):
         self._scatter("save", [({"items": items, "reload": reload}, None) for items in per_worker])
 
     def save_state(self, directory):
+        """Write the committed packings and the driver's arrays into a checkpoint folder. The
+        workers hold on to their scenes as they are (not reloaded): the run goes on from the
+        folder through load_state (multiscale.checkpoint), as a resume would."""
         paths = [os.path.join(directory, f"rve_{i:05d}.yade.bin") for i in range(self.n_points)]
-        # by the last step's DEM steps
-        parts = better_deal(self.step_dem_steps, self.parts) if self.rebalance else None
-        self.save_packings(range(self.n_points), paths, reload=parts is None)
-        if parts is not None:  # each worker reads its new RVEs from the files just written
-            self._set_parts(parts)
-            self._scatter("load", [({"paths": [paths[i] for i in p], "replace": True}, None) for p in parts])
-            self.timing["rebalances"] += 1
+        self.save_packings(range(self.n_points), paths, reload=False)
         np.save(os.path.join(directory, "rve_stress.npy"), self.stress)
         np.save(os.path.join(directory, "rve_tangent.npy"), self.tangent)
         np.save(os.path.join(directory, "rve_initial_tangent.npy"), self.initial_tangent)
@@ -515,9 +514,18 @@ class RvePool(Material):
                  step_surrogate=self.step_surrogate)
 
     def load_state(self, directory):
-        """Replace every RVE by the packing a save_state wrote (resume from a checkpoint)."""
+        """Go on from the packings a save_state wrote (a resume, and every checkpoint): new
+        worker processes read them, dealt as self.parts.
+
+        Not a reload in place: a process whose scenes read files over their old bodies and
+        contacts steps them slower after each reload (they land scattered in its heap). A
+        paper-size run that reloaded in place at each of its ten checkpoints took 0.40 ms per DEM
+        step over its first ten steps and 0.65 ms over its last ten; resumed from its step-90
+        checkpoint, the same last ten steps, bit for bit, took 0.35 ms (docs/speed_accuracy.md,
+        section 4)."""
+        t0 = time.perf_counter()
         paths = [os.path.join(directory, f"rve_{i:05d}.yade.bin") for i in range(self.n_points)]
-        self._scatter("load", [({"paths": [paths[i] for i in p], "replace": True}, None) for p in self.parts])
+        self._stop_workers()
         # the tangent the run had, not eq. (1) re-evaluated at load, so a resume repeats the run
         self.stress = np.load(os.path.join(directory, "rve_stress.npy"))
         self.tangent = np.load(os.path.join(directory, "rve_tangent.npy"))
@@ -531,12 +539,26 @@ class RvePool(Material):
         self._dem, self._acc_steps = None, np.zeros(self.n_points, dtype=np.int64)
         self._trial = None
         self._fresh = True
+        parts = better_deal(self.step_dem_steps, self.parts) if self.rebalance else None
+        if parts is not None:  # by the last step's DEM steps
+            self._set_parts(parts)
+            self.timing["rebalances"] += 1
+        self._start(*self._launch)
+        self._scatter("load", [(dict(self._stepping, paths=[paths[i] for i in p], own=True), None)
+                               for p in self.parts])
+        self.timing["respawns"] += 1
+        self.timing["respawn_seconds"] += time.perf_counter() - t0
+        log.info("RVE workers started afresh from %s (local process groups %s)", os.path.basename(directory),
+                 " ".join(str(p.pid) for p in self.procs if p is not None))
 
     def close(self):
         """Stop every worker: a polite shutdown, then the process groups are killed."""
         if self._closed:
             return
         self._closed = True
+        self._stop_workers()
+
+    def _stop_workers(self):
         live = [c for c in self.chans if c is not None]
         for chan in live:  # ask them all first, then collect: they stop in parallel
             try:

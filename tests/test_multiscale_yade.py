@@ -136,7 +136,7 @@ def _wait_for_step(proc, run, step):
 
 @pytest.mark.parametrize("trials", ["rollback", "continue"])
 def test_kill_9_of_the_driver_mid_step_then_resume_is_bitwise_the_undisturbed_run(tmp_path, rve100, trials):
-    """Every worker continues from the packing files it just wrote at a checkpoint (a scene in
+    """After each checkpoint new worker processes read the packing files it wrote (a scene in
     memory holds collider state that O.save leaves out), so a resume sees what the run saw.
     Continue trials as in the paper cases, with the inertial strain rate: each step's rates come
     from the committed stresses, which the checkpoint holds."""
@@ -154,7 +154,7 @@ def test_kill_9_of_the_driver_mid_step_then_resume_is_bitwise_the_undisturbed_ru
         if proc.poll() is None:
             proc.kill()
     assert (part / "checkpoint" / "step_000002").is_dir() and not (part / "checkpoint" / "step_000004").exists()
-    # (without the reload at checkpoints these differ from step 4 on, by 1e-13 and growing)
+    # (without reading the packings back at checkpoints these differ from step 4 on, by 1e-13 and growing)
     r = run_cli(str(case), "--resume", str(part))
     assert r.returncode == 0, r.stderr
     same_history(full, part)
@@ -172,7 +172,8 @@ def test_a_dead_or_hung_worker_costs_steps_not_the_run(tmp_path, rve100, fault):
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:
         _wait_for_step(proc, part, 3)
-        groups = [int(g) for g in re.search(r"process groups ([\d ]+)", (part / "run.log").read_text()).group(1).split()]
+        # the workers of now: each checkpoint starts new ones (RvePool.load_state)
+        groups = [int(g) for g in re.findall(r"process groups ([\d ]+)", (part / "run.log").read_text())[-1].split()]
         os.killpg(groups[1], getattr(signal, fault))
         assert proc.wait(180) == 0, proc.stderr.read()
     finally:

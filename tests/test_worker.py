@@ -244,7 +244,10 @@ def test_a_rebalance_at_a_checkpoint_deals_by_cost_and_changes_no_number(rve60, 
             pool.commit()
             os.makedirs(tmp_path / f"r{rebalance}")
             pool.save_state(str(tmp_path / f"r{rebalance}"))
-            assert pool.timing["rebalances"] == int(rebalance)
+            pids = list(pool.pids)
+            pool.load_state(str(tmp_path / f"r{rebalance}"))  # what a checkpoint does next
+            assert pool.timing["rebalances"] == int(rebalance) and pool.timing["respawns"] == 1
+            assert not set(pids) & set(pool.pids)  # new processes read the packings
             if rebalance:  # the dearest one each, then the cheap ones to the lighter worker
                 assert [p.tolist() for p in pool.parts] == [[0, 4], [1, 2, 3, 5]], pool.parts
             answers[rebalance] = (pool.evaluate(after), pool.micro_state()["void_ratio"])

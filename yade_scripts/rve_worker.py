@@ -102,6 +102,9 @@ class Worker:
         while len(scenes) < len(paths):
             scenes.append(O.addScene())
         self.scenes, self.spare = scenes[:len(paths)], scenes[len(paths):]
+        # own: packings this run wrote (a checkpoint): the driver keeps its own stress and tangent
+        # and checked their time step when the run began, so they are read and nothing more
+        own = bool(h.get("own"))
         stress, tangent, dt, dt_limit, solid = [], [], [], [], []
         for idx, p in zip(self.scenes, paths):
             O.switchToScene(idx)
@@ -112,8 +115,10 @@ class Worker:
             if len(O.bodies) == 0 or not O.periodic or any("z" not in b.state.blockedDOFs for b in O.bodies):
                 raise RequestError(f"load: {p} is not a 2D periodic packing of disks (its bodies must have the "
                                    "z translation blocked, as yade_scripts.prepare_rve makes them)")
-            dt.append(O.dt)
             solid.append(dem.solid_area())
+            if own:
+                continue
+            dt.append(O.dt)
             dt_limit.append(dem.stable_timestep())
             # Right after a frictionless consolidation no contact carries shear force,
             # and YADE's getStressAndTangent then leaves out every k_t term; eq. (1)
@@ -122,6 +127,8 @@ class Worker:
             stress.append(dem.stress())
             tangent.append(dem.tangent_eq1(c, dem.volume()))
         self.solid = solid
+        if own:
+            return {"count": len(paths)}, {}
         return {"count": len(paths)}, {"stress": np.array(stress), "tangent": np.array(tangent),
                                        "dt": np.array(dt), "dt_limit": np.array(dt_limit)}
 
