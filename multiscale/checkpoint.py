@@ -71,8 +71,9 @@ def verify(directory):
     return True
 
 
-def save_checkpoint(directory, model, material, state):
-    """Write directory/step_NNNNNN atomically; keep the two newest."""
+def save_checkpoint(directory, model, material, state, go_on=True):
+    """Write directory/step_NNNNNN atomically; keep the two newest. go_on: the run continues,
+    from the files (as a resume from them would: the same numbers, resumed or not)."""
     os.makedirs(directory, exist_ok=True)
     final = os.path.join(directory, f"step_{state.step:06d}")
     if os.path.isdir(final):
@@ -91,8 +92,8 @@ def save_checkpoint(directory, model, material, state):
     os.rename(tmp, final)
     for old in sorted(_complete_checkpoints(directory))[:-2]:
         shutil.rmtree(os.path.join(directory, old), ignore_errors=True)
-    # go on from the files, as a resume from them would: the same numbers, resumed or not
-    material.load_state(final)
+    if go_on:
+        material.load_state(final)
     return final
 
 

@@ -457,8 +457,11 @@ class RvePool(Material):
         self._scatter("commit", [({}, None)] * self.n_workers)
         self.timing["commit_seconds"] += time.perf_counter() - t0
         for p in self.procs:  # the first generation exits at its first commit: reap it
-            if p is not None:
-                p.poll()
+            if p is not None and p.returncode is None:
+                try:  # it has handed over and is leaving (its child answered): a moment at most
+                    p.wait(timeout=1.0)
+                except subprocess.TimeoutExpired:
+                    pass
         self.timing["commits"] += 1
         self.stress, self.tangent = self._trial
         self.step_dem_steps, self._acc_steps = self._acc_steps, np.zeros(self.n_points, dtype=np.int64)

@@ -353,8 +353,8 @@ def run(problem, model, material, settings, increment, target=None, n_steps=None
                 if result.converged:
                     break
                 if cutbacks >= settings.max_cutbacks or result.fatal:
-                    if checkpoint_dir is not None and checkpoint_every:
-                        save_checkpoint(checkpoint_dir, model, material, state)  # the last converged state
+                    if checkpoint_dir is not None and checkpoint_every:  # the last converged state
+                        save_checkpoint(checkpoint_dir, model, material, state, go_on=False)
                     how = "(a smaller increment would not help)" if result.fatal else f"after {cutbacks} cut-backs"
                     raise ConvergenceError(
                         f"step {step} ({name} {state.load:.6g} + {h:.3g}) failed {how}: "
@@ -380,7 +380,7 @@ def run(problem, model, material, settings, increment, target=None, n_steps=None
             if on_step is not None:
                 on_step(model, material, state, record, result.stress)
             if checkpoint_dir is not None and checkpoint_every and step % checkpoint_every == 0:
-                save_checkpoint(checkpoint_dir, model, material, state)
+                save_checkpoint(checkpoint_dir, model, material, state, go_on=not done())
             elapsed = time.time() - t_start
             eta = _eta(elapsed, state, load_start, target, n_steps)
             shown = "  ".join(f"{k} {record[k]:.4g}" for k in problem.columns)
@@ -392,12 +392,12 @@ def run(problem, model, material, settings, increment, target=None, n_steps=None
         material.rollback()
         where = "no checkpoint written (output.checkpoint_every is 0)"
         if checkpoint_dir is not None and checkpoint_every:
-            where = f"checkpoint {save_checkpoint(checkpoint_dir, model, material, state)}"
+            where = f"checkpoint {save_checkpoint(checkpoint_dir, model, material, state, go_on=False)}"
         msg = f"stopped by {exc} during step {state.step + 1}: results up to step {state.step} are valid, {where}"
         log.warning("%s", msg)  # the run's log says why it ended, not only the terminal
         raise Stopped(msg) from None
     if checkpoint_dir is not None and checkpoint_every and state.step % checkpoint_every:
-        save_checkpoint(checkpoint_dir, model, material, state)
+        save_checkpoint(checkpoint_dir, model, material, state, go_on=False)
     return state
 
 

@@ -279,7 +279,8 @@ class Worker:
             os.replace(tmp, path)
             # continue from the file, not from memory: a scene holds state that O.save leaves out
             # (the collider's), and a resume from this file must see what the run went on with
-            # (reload false: the driver loads the files itself, dealt anew)
+            # (reload false: the driver has new workers read the files, RvePool.load_state; a
+            # process that reloads in place steps its scenes slower after each reload)
             if h.get("reload", True):
                 O.load(path)
         return {"saved": len(items)}, {}
