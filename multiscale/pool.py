@@ -212,7 +212,7 @@ class RvePool(Material):
         self._closed = False
         self._trial = None
         self._fresh = True  # the next trial must start from the committed state
-        self._launch = (host, start_timeout, python or sys.executable)  # what _restart starts again
+        self._launch = (host, start_timeout, python or sys.executable)  # what load_state starts again
         self._stepping = {"dem_steps_per_strain": self.k, "min_dem_steps": self.min_steps,
                           "max_unbalanced": self.max_unbalanced, "max_relax_steps": self.max_relax_steps,
                           "skip_below": self.skip_below, "tangent_refresh": tangent_refresh,
@@ -528,7 +528,6 @@ class RvePool(Material):
         section 4)."""
         t0 = time.perf_counter()
         paths = [os.path.join(directory, f"rve_{i:05d}.yade.bin") for i in range(self.n_points)]
-        self._stop_workers()
         # the tangent the run had, not eq. (1) re-evaluated at load, so a resume repeats the run
         self.stress = np.load(os.path.join(directory, "rve_stress.npy"))
         self.tangent = np.load(os.path.join(directory, "rve_tangent.npy"))
@@ -546,6 +545,7 @@ class RvePool(Material):
         if parts is not None:  # by the last step's DEM steps
             self._set_parts(parts)
             self.timing["rebalances"] += 1
+        self._stop_workers()
         self._start(*self._launch)
         self._scatter("load", [(dict(self._stepping, paths=[paths[i] for i in p], own=True), None)
                                for p in self.parts])

@@ -73,7 +73,6 @@ class Worker:
         self.chan = chan
         self.id = worker_id
         self.scenes = []          # YADE scene index of each hosted RVE
-        self.spare = []           # scenes no RVE uses since the driver dealt this worker fewer
         self.solid = []           # ... and its solid area (the radii never change)
         self.k = 1e5
         self.min_steps = 2
@@ -93,15 +92,9 @@ class Worker:
             if not os.path.isfile(p):
                 raise RequestError(f"load: packing file {p!r} does not exist")
         self._set_stepping(h)
-        if self.scenes and not h.get("replace"):
-            raise RequestError(f"load: this worker already holds {len(self.scenes)} RVEs (replace them with "
-                               "replace=true)")
-        self._discard_child()
-        # the driver may deal this worker another set of RVEs (load balancing at a checkpoint)
-        scenes = self.scenes + self.spare
-        while len(scenes) < len(paths):
-            scenes.append(O.addScene())
-        self.scenes, self.spare = scenes[:len(paths)], scenes[len(paths):]
+        if self.scenes:  # a new deal or a checkpoint's packings go to new workers (RvePool.load_state)
+            raise RequestError(f"load: this worker already holds {len(self.scenes)} RVEs (a worker loads once)")
+        self.scenes = [O.addScene() for _ in paths]
         # own: packings this run wrote (a checkpoint): the driver keeps its own stress and tangent
         # and checked their time step when the run began, so they are read and nothing more
         own = bool(h.get("own"))
