@@ -21,8 +21,14 @@ from multiscale import analysis, cases, plots
 from multiscale.plots import read_csv
 
 CASE = "cases/biaxial_smooth.toml"
+# docs/heterogeneous/ was made at 99dd837, on the case file of then; its settings that the case file has
+# changed since are spelled out so that the runs can be made again: k = 1e5 and no accept_stalled (until
+# 615a8aa), the quasi-static check at 0.05 (until cab90dd), the constant strain rate (until db299e7) and
+# no predictor (until e005573)
+PINNED = ["material.dem_steps_per_strain=1e5", "material.strain_rate=constant", "material.max_unbalanced=0.05",
+          "newton.predictor=none", "newton.accept_stalled=false"]
 BASE = ["problem.nx=4", "problem.ny=8", "material.packing=rve/rve_100_s{seed}.yade.bin", "material.max_relax_steps=20000",
-        "output.fields_every=0", "output.checkpoint_every=0"]
+        "output.fields_every=0", "output.checkpoint_every=0"] + PINNED
 VARIANTS = {
     "uniform": ["material.packing_seeds=[1]"],
     "assignment 1": ["material.packing_seeds=[1, 2, 3, 4, 5]", "material.assignment_seed=1"],

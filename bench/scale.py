@@ -13,8 +13,8 @@ Writes DIR (default docs/scaling)/{transport,runs,fem,balance,model}.csv and eff
   orchestration overhead 1 - DEM time / (W * wall);
 - fem: the FEM's time per Newton iteration against Gauss points (linear-elastic runs);
 - balance: the workers' idle fraction over the paper-size smooth run (make paper's, from its own
-  per-RVE DEM steps: docs/scaling/smooth_dem_steps.csv, rewritten from runs/biaxial-smooth/gauss.h5
-  when that is here), round-robin and with the pool's rebalancing at checkpoints;
+  per-RVE DEM steps: docs/scaling/smooth_dem_steps.csv with docs/paper/smooth-constant, or
+  runs/biaxial-smooth when its gauss.h5 is here), round-robin and with the pool's rebalancing at checkpoints;
 - model: a load step = iterations x (slowest worker's busy time + orchestration(W) + FEM(R)),
   each RVE's cost following one measured RVE of that run, for both deals, a bound (each step dealt
   by its own cost, no driver, no FEM), a relay per host (not built) and RVEs ten times dearer.
@@ -40,6 +40,13 @@ RVES_PER_MESSAGE = 8  # a request and a reply the size of 8 RVEs' (the 3D target
 ROUNDS = 300
 CASES = {"reduced": ["problem.nx=2", "problem.ny=4", "loading.target=0.005"],
          "paper": ["loading.target=0.003"]}
+# runs.csv was made at 563fe83 (repeat/runs.csv at 669d1a5), on the case file of then; its settings that
+# the case file and the defaults have changed since are spelled out so that the runs can be made again:
+# k = 1e5 and no accept_stalled (until 615a8aa), the quasi-static check at 0.05 (until cab90dd), the
+# constant strain rate (until db299e7) and material.rebalance on (the default until 7b78a13; with no
+# checkpoint in these runs it never acted)
+PINNED = ["material.dem_steps_per_strain=1e5", "material.strain_rate=constant", "material.max_unbalanced=0.05",
+          "newton.accept_stalled=false", "material.rebalance=true"]
 
 
 def _reply_arrays(n):
@@ -147,7 +154,7 @@ def run_case(name, n_workers):
     cmd = ["mpirun", "-n", str(n_workers), "--oversubscribe", sys.executable, "-m", "multiscale", "run",
            "cases/biaxial_smooth.toml", "--out", out, "--set", "output.fields_every=0",
            "--set", "output.checkpoint_every=0"]
-    for o in CASES[name]:
+    for o in PINNED + CASES[name]:
         cmd += ["--set", o]
     subprocess.run(cmd, cwd=ROOT, env=launcher_env(), check=True, stdout=subprocess.DEVNULL)
     with open(os.path.join(ROOT, out, "run_summary.json")) as f:
@@ -196,31 +203,35 @@ def fem_cost(sizes=((8, 16), (16, 32), (32, 64))):
 
 
 # --- the model ---
-PAPER_RUN = os.path.join("docs", "paper", "smooth")  # make paper's smooth run: platen.csv, run_summary.json
+# make paper's smooth run of 4401b73 (the constant strain rate), whose RVEs' DEM steps DEM_STEPS holds and
+# whose costs the committed balance.csv and model.csv are: platen.csv, run_summary.json (docs/paper/smooth
+# is a later run)
+PAPER_RUN = os.path.join("docs", "paper", "smooth-constant")
 DEM_STEPS = os.path.join("docs", "scaling", "smooth_dem_steps.csv")  # its RVEs' DEM steps, a row a step
 
 
 def dem_steps_per_rve(run=os.path.join("runs", "biaxial-smooth")):
-    """Each RVE's DEM steps in each step of the paper-size smooth run (steps x RVEs): taken from
-    the run's gauss.h5 when it is here (and written to DEM_STEPS), else read from DEM_STEPS."""
+    """Each RVE's DEM steps in each step of the paper-size smooth run (steps x RVEs), and the folder
+    of that run's platen.csv and run_summary.json: the run's gauss.h5 and its folder when it is here
+    (the steps then written to DEM_STEPS), else DEM_STEPS and PAPER_RUN."""
     h5 = os.path.join(ROOT, run, "gauss.h5")
     if os.path.isfile(h5):
         import h5py
         with h5py.File(h5) as g:
             steps = np.array([g[k]["dem_steps"][()] for k in sorted(g)], dtype=np.int64)
         np.savetxt(os.path.join(ROOT, DEM_STEPS), steps, fmt="%d", delimiter=",")
-        return steps.astype(float)
-    return np.loadtxt(os.path.join(ROOT, DEM_STEPS), delimiter=",", ndmin=2)
+        return steps.astype(float), run
+    return np.loadtxt(os.path.join(ROOT, DEM_STEPS), delimiter=",", ndmin=2), PAPER_RUN
 
 
 def measured_costs():
     """From the paper-size smooth run: each RVE's DEM steps per Newton trial in each step (its step
     total over the step's iterations), the iterations of each step, the seconds of one DEM step of
     one RVE, and a worker's busy time over its DEM time (the rest of a trial: strain, stress, tangent)."""
-    steps = dem_steps_per_rve()
-    with open(os.path.join(ROOT, PAPER_RUN, "platen.csv")) as f:
+    steps, run = dem_steps_per_rve()
+    with open(os.path.join(ROOT, run, "platen.csv")) as f:
         iters = np.array([int(r["newton_iterations"]) for r in csv.DictReader(f)])[:len(steps)]
-    with open(os.path.join(ROOT, PAPER_RUN, "run_summary.json")) as f:
+    with open(os.path.join(ROOT, run, "run_summary.json")) as f:
         seg = json.load(f)["segments"][-1]
     return (steps / np.maximum(iters, 1)[:, None], iters, seg["dem_seconds"] / steps.sum(),
             seg["trial_seconds"] / seg["dem_seconds"])
@@ -266,8 +277,8 @@ def idle(workers=(2, 8, 16, 64, 128)):
     """The idle fraction of the workers over the paper run (1 - mean share / largest share of each
     step's DEM steps, weighted by the step's DEM steps), before and after rebalancing: the DEM
     steps are the run's own, and a deal does not change them."""
-    cost = dem_steps_per_rve()
-    with open(os.path.join(ROOT, PAPER_RUN, "platen.csv")) as f:
+    cost, run = dem_steps_per_rve()
+    with open(os.path.join(ROOT, run, "platen.csv")) as f:
         peak = int(np.argmax([-float(r["platen_stress"]) for r in csv.DictReader(f)]))
     rows = []
     for w in workers:

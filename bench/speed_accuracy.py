@@ -1,7 +1,8 @@
 """Speed against accuracy on a reduced benchmark (make speed-accuracy).
 
 The smooth biaxial case (cases/biaxial_smooth.toml: continue trials, Aitken,
-the displacement criterion with the residual capped) on 2 x 4 elements (32 RVEs of 100 disks) to 3 %
+the displacement criterion with the residual capped; with the settings of 91895be, PINNED below)
+on 2 x 4 elements (32 RVEs of 100 disks) to 3 %
 axial strain, run with one knob changed at a time from those settings, against a
 reference run with the finest settings. Accuracy: relative L2 error of the
 platen stress-strain curve and the peak-stress error against the reference, and
@@ -26,9 +27,15 @@ from multiscale import analysis, cases
 from multiscale.plots import plt, read_csv
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+# runs.csv and chart.png were made at 91895be, on the case file of then; its settings that the case file
+# has changed since are spelled out so that the sweep can be made again: k = 1e5 and no accept_stalled
+# (until 615a8aa), the quasi-static check at 0.05 (until cab90dd), the constant strain rate (until
+# db299e7), no predictor and 1000 relaxation steps at most (until e005573)
+PINNED = ["material.dem_steps_per_strain=1e5", "material.strain_rate=constant", "material.max_unbalanced=0.05",
+          "material.max_relax_steps=1000", "newton.predictor=none", "newton.accept_stalled=false"]
 BASE = ["problem.nx=2", "problem.ny=4", "loading.target=0.03",
-        "material.packing=rve/rve_100.yade.bin", "output.fields_every=0", "output.checkpoint_every=0"]
-# name -> overrides of the paper cases' settings
+        "material.packing=rve/rve_100.yade.bin", "output.fields_every=0", "output.checkpoint_every=0"] + PINNED
+# name -> overrides of the paper cases' settings (of 91895be: PINNED)
 VARIANTS = {
     # the finest setting of every knob that has one (continue trials, as the paper cases)
     "reference": ["loading.increment=5e-4", "material.dem_steps_per_strain=2e5",
@@ -169,7 +176,9 @@ def pareto(points):
 
 def chaotic_spread():
     """How far physics-neutral perturbations (k +- 1 %) move this very problem's curve, as measured
-    for the regression test (same mesh, packing and settings): errors below it are noise."""
+    for the regression test (same mesh and packing): errors below it are noise. That file is measured
+    on the case file's settings of now, not on PINNED: the committed chart's band (1.9 %) is its
+    version of c0c5c85."""
     with open(os.path.join(ROOT, "tests", "data", "reduced_curve.json")) as f:
         ref = json.load(f)
     same = ref["overrides"][:3] == BASE[:3]

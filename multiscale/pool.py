@@ -491,23 +491,23 @@ class RvePool(Material):
             out["surrogate"] = self.step_surrogate.astype(float)  # 1: answered by the cheap model
         return out
 
-    def save_packings(self, indices, paths, reload=True):
-        """Save the committed packings of the given RVEs (Gauss-point indices) to files; reload
-        False: the workers go on from memory (the caller loads the files itself)."""
+    def save_packings(self, indices, paths):
+        """Save the committed packings of the given RVEs (Gauss-point indices) to files; the
+        workers go on from memory (a pending trial too)."""
         per_worker = [[] for _ in range(self.n_workers)]
         for i, p in zip(indices, paths):
             if not 0 <= int(i) < self.n_points:
                 raise IndexError(f"RVE index {i} out of range 0..{self.n_points - 1}")
             w, local = self._where[int(i)]
             per_worker[w].append([local, os.path.abspath(p)])
-        self._scatter("save", [({"items": items, "reload": reload}, None) for items in per_worker])
+        self._scatter("save", [({"items": items}, None) for items in per_worker])
 
     def save_state(self, directory):
         """Write the committed packings and the driver's arrays into a checkpoint folder. The
         workers hold on to their scenes as they are (not reloaded): the run goes on from the
         folder through load_state (multiscale.checkpoint), as a resume would."""
         paths = [os.path.join(directory, f"rve_{i:05d}.yade.bin") for i in range(self.n_points)]
-        self.save_packings(range(self.n_points), paths, reload=False)
+        self.save_packings(range(self.n_points), paths)
         np.save(os.path.join(directory, "rve_stress.npy"), self.stress)
         np.save(os.path.join(directory, "rve_tangent.npy"), self.tangent)
         np.save(os.path.join(directory, "rve_initial_tangent.npy"), self.initial_tangent)

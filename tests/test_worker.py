@@ -280,6 +280,8 @@ def test_micro_state_and_saved_packings(rve60, tmp_path):
         pool.evaluate(np.tile(STEP * 3, (2, 1)))  # pending trial must not leak into the saved state
         paths = [str(tmp_path / "a.yade.bin"), str(tmp_path / "b.yade.bin")]
         pool.save_packings([0, 1], paths)
+        pool.commit()  # a save leaves the pending trial as it was
+        assert not np.allclose(pool.stress, s_committed)
     with RvePool(paths, 2, workers=1) as again:
         np.testing.assert_allclose(again.stress, s_committed, rtol=1e-12)
 

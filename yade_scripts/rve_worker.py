@@ -264,18 +264,15 @@ class Worker:
             if not (isinstance(it, list) and len(it) == 2 and isinstance(it[0], int)
                     and 0 <= it[0] < len(self.scenes) and isinstance(it[1], str)):
                 raise RequestError(f"save: bad item {it!r} (this worker holds {len(self.scenes)} RVEs)")
-        self._discard_child()  # a pending trial forked from the state before the reload
+        # this process holds the committed scenes (a pending trial lives in its child, which goes on).
+        # A run goes on from these files, in new workers (RvePool.load_state), not from the scenes: a
+        # scene holds state that O.save leaves out (the collider's), and a resume from the files must
+        # see what the run went on with; read back in place, scenes step slower after each reload
         for j, path in items:
             O.switchToScene(self.scenes[j])
             tmp = path + ".part" + os.path.splitext(path)[1]
             O.save(tmp)
             os.replace(tmp, path)
-            # continue from the file, not from memory: a scene holds state that O.save leaves out
-            # (the collider's), and a resume from this file must see what the run went on with
-            # (reload false: the driver has new workers read the files, RvePool.load_state; a
-            # process that reloads in place steps its scenes slower after each reload)
-            if h.get("reload", True):
-                O.load(path)
         return {"saved": len(items)}, {}
 
     # --- fork-based trial / commit ---
