@@ -58,6 +58,11 @@ VARIANTS = {
     # the case files' settings with a step still moving carried from iteration 5 on, not 8: the drop's
     # steps, which iterations 3-8 do not bring nearer balance, end earlier
     "carry5": ["newton.carry_after=5"],
+    # the case files' settings with fewer DEM steps per unit strain: k = 5e4 at p0 (an inertial number of
+    # about 1e-3 there, the edge of quasi-static), a cheaper and less accurate point on the chart
+    "k5e4": ["material.dem_steps_per_strain=5e4"],
+    # its chaotic spread: k = 5e4 + 1 %
+    "k5e4-twin": ["material.dem_steps_per_strain=5.05e4", "output.fields_every=0"],
 }
 # where each run's small files (platen.csv, case.toml, run_summary.json) are committed, and its band
 # inclinations (bands.json, from the run's gauss.h5, which is not committed)
@@ -76,7 +81,8 @@ COMMITTED = {"biaxial-{case}": "docs/paper/{case}", "paper-{case}-reference": "d
              "paper-{case}-k7e4-twin": "docs/paper/{case}-k7e4-twin",
              # the make paper run at k = 1e5 without accept_stalled (commit ccec6fd)
              "paper-{case}-k1e5": "docs/paper/{case}-k1e5",
-             "paper-{case}-carry5": "docs/paper/{case}-carry5"}
+             "paper-{case}-carry5": "docs/paper/{case}-carry5", "paper-{case}-k5e4": "docs/paper/{case}-k5e4",
+             "paper-{case}-k5e4-twin": "docs/paper/{case}-k5e4-twin"}
 # (run, against) pairs by COMMITTED's keys
 PAIRS = [("biaxial-{case}", "paper-{case}-reference"), ("biaxial-{case}", "paper-{case}-k7e4"),
          ("biaxial-{case}", "paper-{case}-k7e4-twin"), ("biaxial-{case}", "paper-{case}-k1e5"),
@@ -97,7 +103,10 @@ PAIRS = [("biaxial-{case}", "paper-{case}-reference"), ("biaxial-{case}", "paper
          ("paper-{case}-refine", "paper-{case}-reference"), ("paper-{case}-refine", "paper-{case}-check0.05"),
          ("paper-{case}-half-step", "paper-{case}-reference"), ("paper-{case}-half-step", "paper-{case}-check0.05"),
          ("paper-{case}-carry5", "paper-{case}-reference"), ("paper-{case}-carry5", "biaxial-{case}"),
-         ("paper-{case}-carry5", "paper-{case}-k7e4"), ("paper-{case}-carry5", "paper-{case}-k7e4-twin")]
+         ("paper-{case}-carry5", "paper-{case}-k7e4"), ("paper-{case}-carry5", "paper-{case}-k7e4-twin"),
+         ("paper-{case}-k5e4", "paper-{case}-reference"), ("paper-{case}-k5e4", "biaxial-{case}"),
+         ("paper-{case}-k5e4", "paper-{case}-k7e4-twin"), ("paper-{case}-k5e4-twin", "paper-{case}-reference"),
+         ("paper-{case}-k5e4-twin", "paper-{case}-k5e4")]
 COLUMNS = ["case", "run", "run_files", "against", "against_files", "steps", "wall_s", "dem_passes_per_step", "newton_iterations_mean",
            "carried_steps", "residual_median_post_peak", "l2", "peak", "stress_at_10pc", "bands", "inclinations_deg",
            "dem_passes_per_nominal_step", "newton_iterations_per_nominal_step"]
