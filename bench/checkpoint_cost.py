@@ -45,7 +45,8 @@ def log_gaps(run):
 
 def probe(workers=2):
     """Seconds to write a paper-size checkpoint's packings, its manifest, and to go on in new workers."""
-    m = cases.load(os.path.join(ROOT, "cases", "biaxial_smooth.toml")).material
+    # k as in the committed probe (the case files' 7e4 then): a trial's length, not the save, depends on it
+    m = cases.load(os.path.join(ROOT, "cases", "biaxial_smooth.toml"), ["material.dem_steps_per_strain=7e4"]).material
     n = 512
     with RvePool(os.path.join(ROOT, "rve", "rve_400.yade.bin"), n, workers=workers,
                  dem_steps_per_strain=m.dem_steps_per_strain, trial_mode=m.trial_mode,

@@ -55,11 +55,11 @@ VARIANTS = {
     "k7e4": NO_STALL + ["material.dem_steps_per_strain=7e4", "output.fields_every=0"],
     # its chaotic spread: k = 7e4 + 1 %
     "k7e4-twin": NO_STALL + ["material.dem_steps_per_strain=7.07e4", "output.fields_every=0"],
-    # the case files' settings with a step still moving carried from iteration 5 on, not 8: the drop's
-    # steps, which iterations 3-8 do not bring nearer balance, end earlier
-    "carry5": ["newton.carry_after=5"],
-    # the case files' settings with fewer DEM steps per unit strain: k = 5e4 at p0 (an inertial number of
-    # about 1e-3 there, the edge of quasi-static), a cheaper and less accurate point on the chart
+    # the case files' settings of then (k = 7e4) with a step still moving carried from iteration 5 on,
+    # not 8: the drop's steps, which iterations 3-8 do not bring nearer balance, end earlier
+    "carry5": ["material.dem_steps_per_strain=7e4", "newton.carry_after=5"],
+    # fewer DEM steps per unit strain: k = 5e4 at p0 (an inertial number of about 1e-3 there, the edge of
+    # quasi-static), measured before the case files took it (since then the make paper run's settings)
     "k5e4": ["material.dem_steps_per_strain=5e4"],
     # its chaotic spread: k = 5e4 + 1 %
     "k5e4-twin": ["material.dem_steps_per_strain=5.05e4", "output.fields_every=0"],
