@@ -63,10 +63,17 @@ VARIANTS = {
     "k5e4": ["material.dem_steps_per_strain=5e4"],
     # its chaotic spread: k = 5e4 + 1 %
     "k5e4-twin": ["material.dem_steps_per_strain=5.05e4", "output.fields_every=0"],
+    # the case files' settings with a step's first correction relaxed by 1.8, the ratio by which a
+    # plain first correction past the peak falls short (docs/speed_accuracy.md, section 4), and its twin
+    "aitken1.8": ["newton.aitken_start=1.8", "output.fields_every=0"],
+    "aitken1.8-twin": ["newton.aitken_start=1.8", "material.dem_steps_per_strain=5.05e4", "output.fields_every=0"],
 }
 # where each run's small files (platen.csv, case.toml, run_summary.json) are committed, and its band
 # inclinations (bands.json, from the run's gauss.h5, which is not committed)
 COMMITTED = {"biaxial-{case}": "docs/paper/{case}", "paper-{case}-reference": "docs/paper/{case}-reference",
+             # the make paper run at k = 7e4 with accept_stalled (a fresh clone of d273299); its run folder
+             # is kept under this name where it is kept
+             "biaxial-{case}-d273299": "docs/paper/{case}-d273299",
              "paper-{case}-check0.05": "docs/paper/{case}-check0.05",
              "paper-{case}-k+1%": "docs/paper/{case}-spread",
              "biaxial-{case}-constant": "docs/paper/{case}-constant",
@@ -82,11 +89,16 @@ COMMITTED = {"biaxial-{case}": "docs/paper/{case}", "paper-{case}-reference": "d
              # the make paper run at k = 1e5 without accept_stalled (commit ccec6fd)
              "paper-{case}-k1e5": "docs/paper/{case}-k1e5",
              "paper-{case}-carry5": "docs/paper/{case}-carry5", "paper-{case}-k5e4": "docs/paper/{case}-k5e4",
-             "paper-{case}-k5e4-twin": "docs/paper/{case}-k5e4-twin"}
+             "paper-{case}-k5e4-twin": "docs/paper/{case}-k5e4-twin",
+             "paper-{case}-aitken1.8": "docs/paper/{case}-aitken1.8",
+             "paper-{case}-aitken1.8-twin": "docs/paper/{case}-aitken1.8-twin"}
 # (run, against) pairs by COMMITTED's keys
-PAIRS = [("biaxial-{case}", "paper-{case}-reference"), ("biaxial-{case}", "paper-{case}-k7e4"),
+PAIRS = [("biaxial-{case}", "paper-{case}-reference"), ("biaxial-{case}", "paper-{case}-k5e4"),
+         ("biaxial-{case}", "paper-{case}-k5e4-twin"), ("biaxial-{case}", "biaxial-{case}-d273299"),
          ("biaxial-{case}", "paper-{case}-k7e4-twin"), ("biaxial-{case}", "paper-{case}-k1e5"),
-         ("biaxial-{case}", "paper-{case}-twin"),
+         ("biaxial-{case}-d273299", "paper-{case}-reference"), ("biaxial-{case}-d273299", "paper-{case}-k7e4"),
+         ("biaxial-{case}-d273299", "paper-{case}-k7e4-twin"), ("biaxial-{case}-d273299", "paper-{case}-k1e5"),
+         ("biaxial-{case}-d273299", "paper-{case}-twin"),
          ("paper-{case}-k1e5", "paper-{case}-reference"), ("paper-{case}-k1e5", "paper-{case}-check0.05"),
          ("paper-{case}-k1e5", "paper-{case}-unbalanced"), ("paper-{case}-twin", "paper-{case}-reference"),
          ("paper-{case}-twin", "paper-{case}-k1e5"), ("paper-{case}-twin", "paper-{case}-unbalanced"),
@@ -102,11 +114,14 @@ PAIRS = [("biaxial-{case}", "paper-{case}-reference"), ("biaxial-{case}", "paper
          ("paper-{case}-check0.05", "biaxial-{case}-constant"),
          ("paper-{case}-refine", "paper-{case}-reference"), ("paper-{case}-refine", "paper-{case}-check0.05"),
          ("paper-{case}-half-step", "paper-{case}-reference"), ("paper-{case}-half-step", "paper-{case}-check0.05"),
-         ("paper-{case}-carry5", "paper-{case}-reference"), ("paper-{case}-carry5", "biaxial-{case}"),
+         ("paper-{case}-carry5", "paper-{case}-reference"), ("paper-{case}-carry5", "biaxial-{case}-d273299"),
          ("paper-{case}-carry5", "paper-{case}-k7e4"), ("paper-{case}-carry5", "paper-{case}-k7e4-twin"),
-         ("paper-{case}-k5e4", "paper-{case}-reference"), ("paper-{case}-k5e4", "biaxial-{case}"),
+         ("paper-{case}-k5e4", "paper-{case}-reference"), ("paper-{case}-k5e4", "biaxial-{case}-d273299"),
          ("paper-{case}-k5e4", "paper-{case}-k7e4-twin"), ("paper-{case}-k5e4-twin", "paper-{case}-reference"),
-         ("paper-{case}-k5e4-twin", "paper-{case}-k5e4")]
+         ("paper-{case}-k5e4-twin", "paper-{case}-k5e4"),
+         ("paper-{case}-aitken1.8", "paper-{case}-reference"), ("paper-{case}-aitken1.8", "biaxial-{case}"),
+         ("paper-{case}-aitken1.8", "paper-{case}-k5e4-twin"), ("paper-{case}-aitken1.8-twin", "paper-{case}-reference"),
+         ("paper-{case}-aitken1.8-twin", "paper-{case}-aitken1.8"), ("paper-{case}-aitken1.8-twin", "biaxial-{case}")]
 COLUMNS = ["case", "run", "run_files", "against", "against_files", "steps", "wall_s", "dem_passes_per_step", "newton_iterations_mean",
            "carried_steps", "residual_median_post_peak", "l2", "peak", "stress_at_10pc", "bands", "inclinations_deg",
            "dem_passes_per_nominal_step", "newton_iterations_per_nominal_step"]
@@ -177,7 +192,7 @@ def compare(case, run, against):
 
 
 DESCENT_SLOPE = -5e6  # Pa per unit strain: a step steeper than this belongs to the drop as the band forms
-DESCENT_RUNS = ["{case}", "{case}-k1e5", "{case}-twin", "{case}-k7e4", "{case}-k7e4-twin", "{case}-check0.05", "{case}-spread", "{case}-constant", "{case}-constant-spread", "{case}-reference"]
+DESCENT_RUNS = ["{case}", "{case}-k5e4-twin", "{case}-d273299", "{case}-k1e5", "{case}-twin", "{case}-k7e4", "{case}-k7e4-twin", "{case}-check0.05", "{case}-spread", "{case}-constant", "{case}-constant-spread", "{case}-reference"]
 
 
 def descent(folder):
@@ -198,7 +213,7 @@ def descent(folder):
             "steepest_kpa_per_step": round(drop.min() / 1e3, 1)}
 
 
-ONSET_RUNS = ["{case}", "{case}-k1e5", "{case}-twin", "{case}-unbalanced", "{case}-check0.05", "{case}-spread", "{case}-constant", "{case}-constant-spread", "{case}-tolerance",
+ONSET_RUNS = ["{case}", "{case}-k5e4-twin", "{case}-d273299", "{case}-k1e5", "{case}-twin", "{case}-unbalanced", "{case}-check0.05", "{case}-spread", "{case}-constant", "{case}-constant-spread", "{case}-tolerance",
               "{case}-half-step", "{case}-refine", "{case}-k7e4", "{case}-k7e4-twin", "{case}-reference"]
 ONSET_AT = (0.015, 0.0175, 0.02, 0.0225, 0.025, 0.0275, 0.03, 0.035, 0.04)
 
@@ -271,8 +286,10 @@ def main(argv=None):
     pairs = [(case, pair) for case in ("smooth", "rough") for pair in PAIRS]
     rows = [r for case, pair in pairs for r in [compare(case, *pair)] if r is not None]  # those whose runs exist
     order = {(case, *(os.path.join("runs", k.format(case=case)) for k in pair)): i for i, (case, pair) in enumerate(pairs)}
-    rows = sorted(merged(os.path.join(ROOT, a.csv), rows, ("case", "run", "against")),
-                  key=lambda r: order.get((r["case"], r["run"], r["against"]), len(order)))  # PAIRS' order
+    # a kept row whose pair left PAIRS goes: its run folder's name may stand for another run now
+    rows = sorted((r for r in merged(os.path.join(ROOT, a.csv), rows, ("case", "run", "against"))
+                   if (r["case"], r["run"], r["against"]) in order),
+                  key=lambda r: order[r["case"], r["run"], r["against"]])  # PAIRS' order
     write_rows(a.csv, rows, COLUMNS)
 
 

@@ -208,6 +208,9 @@ class Newton:
     # tangent is stiffer than the response, as the RVE's elastic tangent is after yield, and
     # convergence past the peak, where plain corrections with that tangent make things worse)
     acceleration: str = field(_s("aitken", ("none", "aitken", "anderson")))
+    # with "aitken": the factor on a step's first correction, where Aitken has no two corrections to
+    # fit one to yet (1: the plain correction)
+    aitken_start: float = field(_f(1.0, lo=0.1, hi=10.0))
     anderson_depth: int = field(_i(5, lo=1))  # corrections Anderson mixing remembers
     # "previous": a step's first iterate is the last converged increment scaled to this step's
     # (a secant predictor: the first DEM pass then runs near the answer, not at the tangent's
@@ -416,6 +419,9 @@ def _cross_check(case):
     if case.material.tangent_refresh != "trial" and case.material.trial_mode != "continue":
         raise CaseError("material.tangent_refresh must be 'trial' unless material.trial_mode is 'continue' "
                         f"(a rollback trial starts afresh), got {case.material.tangent_refresh!r}")
+    if case.newton.aitken_start != 1.0 and case.newton.acceleration != "aitken":
+        raise CaseError("newton.aitken_start must be 1 unless newton.acceleration is 'aitken', got "
+                        f"{case.newton.aitken_start:g} with {case.newton.acceleration!r}")
     if case.loading.increment > case.loading.target:
         raise CaseError("loading.increment must be <= loading.target, got "
                         f"{case.loading.increment:g} > {case.loading.target:g}")

@@ -42,10 +42,11 @@ def portable_case(path):
 
 
 def keep_run_files(run_dir, dest):
-    """The small files of a run that are committed (platen.csv, run_summary.json, the portable
-    case.toml) copied to dest; gauss.h5 and the checkpoints stay in the run folder."""
+    """The small files of a run that are committed (platen.csv, residuals.csv: every Newton
+    iteration's residual and correction, run_summary.json, the portable case.toml) copied to dest;
+    gauss.h5 and the checkpoints stay in the run folder."""
     os.makedirs(dest, exist_ok=True)
-    for f in ("platen.csv", "run_summary.json"):
+    for f in ("platen.csv", "residuals.csv", "run_summary.json"):
         if os.path.isfile(os.path.join(run_dir, f)):
             shutil.copyfile(os.path.join(run_dir, f), os.path.join(dest, f))
     with open(os.path.join(dest, "case.toml"), "w") as f:

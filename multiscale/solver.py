@@ -132,8 +132,8 @@ class Aitken:
     """Aitken's delta-squared on the corrections: the RVE (elastic) tangent is stiffer than
     the material's response, so plain corrections fall short by a steady ratio."""
 
-    def __init__(self):
-        self.omega, self.last = 1.0, None
+    def __init__(self, omega=1.0):
+        self.omega, self.last = float(omega), None  # omega: the first correction's factor
 
     def next_iterate(self, x, delta):
         if self.last is not None:
@@ -169,7 +169,7 @@ class Anderson:
 def acceleration(settings):
     if settings.acceleration == "anderson":
         return Anderson(settings.anderson_depth)
-    return Aitken() if settings.acceleration == "aitken" else Plain()
+    return Aitken(settings.aitken_start) if settings.acceleration == "aitken" else Plain()
 
 
 # ---------------------------------------------------------------- one load step

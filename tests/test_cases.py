@@ -69,6 +69,9 @@ BASE = PROBLEM + MATERIAL  # the least a case names
      "unknown key loading.axial_strain_increment (now loading.increment)"),
     (BASE + "[loading]\ntarget_axial_strain = 0.01\n", "unknown key loading.target_axial_strain (now loading.target)"),
     (BASE + "[loading]\nincrement = 0.02\ntarget = 0.01\n", "loading.increment must be <= loading.target"),
+    (BASE + "[newton]\nacceleration = \"none\"\naitken_start = 1.8\n",
+     "newton.aitken_start must be 1 unless newton.acceleration is 'aitken', got 1.8 with 'none'"),
+    (BASE + "[newton]\naitken_start = 20.0\n", "newton.aitken_start must be <= 10"),
 ])
 def test_errors_name_the_key(tmp_path, text, message):
     with pytest.raises(CaseError) as err:

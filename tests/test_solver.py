@@ -254,6 +254,27 @@ def test_aitken_and_anderson_cut_iterations_for_a_too_stiff_tangent():
     assert max(iterations["anderson"]) < 0.5 * min(iterations["none"]), iterations
 
 
+def test_aitken_start_sets_the_first_correction_and_lands_on_the_same_solution():
+    """newton.aitken_start is Aitken's factor on a step's first relaxed correction; Aitken fits the
+    next ones as before, and the steps end where the plain start's do (docs/speed_accuracy.md, section 4)."""
+    x, d0, d1 = np.array([1.0, 2.0]), np.array([0.2, 0.1]), np.array([0.1, 0.04])
+    plain, started = solver.Aitken(), solver.Aitken(1.8)
+    np.testing.assert_allclose(started.next_iterate(x, d0), x - 1.8 * d0)
+    np.testing.assert_allclose(plain.next_iterate(x, d0), x - d0)
+    # the second factor follows from the first one and the change of the correction
+    omega = -1.8 * (d0 @ (d1 - d0)) / ((d1 - d0) @ (d1 - d0))
+    np.testing.assert_allclose(started.next_iterate(x, d1), x - omega * d1)
+    records = {}
+    for start in (1.0, 1.8):
+        case = tiny("loading.target=0.002", f"newton.aitken_start={start}", "newton.residual_rtol=1e-8",
+                    "newton.displacement_rtol=1e-8", "newton.max_iterations=60")
+        problem, model = build_problem(case)
+        records[start] = solver.run(problem, model, StiffTangent(model.n_points, case.problem.confining_pressure),
+                                    case.newton, 1e-3, target=0.002).records
+    for a, b in zip(records[1.0], records[1.8]):
+        assert b["platen_stress"] == pytest.approx(a["platen_stress"], rel=1e-6)
+
+
 def test_predictor_starts_from_the_last_increment_and_lands_on_the_same_solution():
     iterations, records = {}, {}
     for p in ("none", "previous"):

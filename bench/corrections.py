@@ -1,0 +1,67 @@
+"""Why a step past the peak takes three or four Newton iterations (python -m bench.corrections).
+
+From a run's residuals.csv (every iteration's relative residual and its correction du, the correction
+over a nominal step's displacement): over the steps from FROM_STEP on (past the drop as the band forms),
+the median du and residual after 0, 1, 2 and 3 corrections, the share of steps whose du after two corrections is
+already under newton.displacement_rtol (those end at their third iteration), and the steps that end
+later because their residual stays above newton.residual_cap while du is under the tolerance.
+
+Writes OUT (default docs/speed_accuracy/corrections.csv), a row per run folder given (default the
+committed make paper runs, docs/paper/smooth and docs/paper/rough).
+"""
+import argparse
+import csv
+import os
+from collections import defaultdict
+
+import numpy as np
+
+from multiscale import cases
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+FROM_STEP = 40
+
+
+def iterations(folder):
+    """{(step, attempt): [(residual, du), ...]} in iteration order."""
+    out = defaultdict(list)
+    with open(os.path.join(ROOT, folder, "residuals.csv")) as f:
+        for r in csv.DictReader(f):
+            out[int(r["step"]), int(r["attempt"])].append((float(r["residual"]), float(r["du"])))
+    return out
+
+
+def row(folder):
+    newton = cases.load(os.path.join(ROOT, folder, "case.toml")).newton
+    steps = [v for (s, _), v in sorted(iterations(folder).items()) if s >= FROM_STEP]
+    du = lambda k: [v[k][1] for v in steps if len(v) > k]
+    res = lambda k: [v[k][0] for v in steps if len(v) > k]
+    # du under the tolerance but the residual over the cap: the step iterates on
+    held = sum(any(d < newton.displacement_rtol and r >= newton.residual_cap for r, d in v[1:]) for v in steps)
+    return {"run": folder, "from_step": FROM_STEP, "steps": len(steps),
+            "iterations_mean": round(float(np.mean([len(v) for v in steps])), 2),
+            **{f"du_median_after_{k}": round(float(np.median(du(k))), 4) for k in range(4)},
+            **{f"residual_median_after_{k}": round(float(np.median(res(k))), 4) for k in range(4)},
+            "share_du2_under_tolerance": round(float(np.mean(np.array(du(2)) < newton.displacement_rtol)), 2),
+            "steps_held_by_the_cap": held, "displacement_rtol": newton.displacement_rtol,
+            "residual_cap": newton.residual_cap}
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--run", action="append", help="a folder with residuals.csv and case.toml, relative to the "
+                    "project root (default: docs/paper/smooth and docs/paper/rough)")
+    ap.add_argument("--out", default=os.path.join("docs", "speed_accuracy", "corrections.csv"))
+    a = ap.parse_args(argv)
+    rows = [row(f) for f in a.run or [os.path.join("docs", "paper", c) for c in ("smooth", "rough")]]
+    with open(os.path.join(ROOT, a.out), "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    for r in rows:
+        print(", ".join(f"{k} {v}" for k, v in r.items()))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
