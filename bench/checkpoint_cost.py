@@ -9,7 +9,6 @@ Two measurements, one row each in OUT (default docs/speed_accuracy/checkpoint_co
   (RvePool.save_state), the manifest, and new workers reading them back (RvePool.load_state).
 """
 import argparse
-import csv
 import datetime
 import os
 import re
@@ -19,6 +18,7 @@ import time
 
 import numpy as np
 
+from bench.paper_reference import write_rows
 from multiscale import cases, checkpoint
 from multiscale.pool import RvePool
 
@@ -84,12 +84,7 @@ def main(argv=None):
     rows.append({"what": "probe", "source": "rve/rve_400.yade.bin x 512, 2 workers", **probe()})
     columns = ["what", "source", "checkpoint_s", "step_without_s", "write_s", "manifest_s", "new_workers_s",
                "megabytes"]
-    with open(os.path.join(ROOT, a.out), "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=columns)
-        w.writeheader()
-        w.writerows(rows)
-    for r in rows:
-        print(", ".join(f"{k} {v}" for k, v in r.items()))
+    write_rows(a.out, rows, columns)
     return 0
 
 

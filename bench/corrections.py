@@ -16,6 +16,7 @@ from collections import defaultdict
 
 import numpy as np
 
+from bench.paper_reference import write_rows
 from multiscale import cases
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -54,12 +55,7 @@ def main(argv=None):
     ap.add_argument("--out", default=os.path.join("docs", "speed_accuracy", "corrections.csv"))
     a = ap.parse_args(argv)
     rows = [row(f) for f in a.run or [os.path.join("docs", "paper", c) for c in ("smooth", "rough")]]
-    with open(os.path.join(ROOT, a.out), "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
-    for r in rows:
-        print(", ".join(f"{k} {v}" for k, v in r.items()))
+    write_rows(a.out, rows)
     return 0
 
 
