@@ -2,7 +2,8 @@
 
 From a run's residuals.csv (every iteration's relative residual and its correction du, the correction
 over a nominal step's displacement): over the steps from FROM_STEP on (past the drop as the band forms),
-the median du and residual after 0, 1, 2 and 3 corrections, the share of steps whose du after two corrections is
+the median du and residual after 0, 1, 2 and 3 corrections, the residual after the first correction
+over the first trial's (10th, 50th, 90th percentile), the share of steps whose du after two corrections is
 already under newton.displacement_rtol (those end at their third iteration), and the steps that end
 later because their residual stays above newton.residual_cap while du is under the tolerance.
 
@@ -37,12 +38,16 @@ def row(folder):
     steps = [v for (s, _), v in sorted(iterations(folder).items()) if s >= FROM_STEP]
     du = lambda k: [v[k][1] for v in steps if len(v) > k]
     res = lambda k: [v[k][0] for v in steps if len(v) > k]
+    # what the first correction leaves of the first trial's residual: a steady ratio is a tangent
+    # stiffer than the response by a steady factor (newton.aitken_start)
+    ratio = np.percentile([v[1][0] / v[0][0] for v in steps if len(v) > 1], (10, 50, 90))
     # du under the tolerance but the residual over the cap: the step iterates on
     held = sum(any(d < newton.displacement_rtol and r >= newton.residual_cap for r, d in v[1:]) for v in steps)
     return {"run": folder, "from_step": FROM_STEP, "steps": len(steps),
             "iterations_mean": round(float(np.mean([len(v) for v in steps])), 2),
             **{f"du_median_after_{k}": round(float(np.median(du(k))), 4) for k in range(4)},
             **{f"residual_median_after_{k}": round(float(np.median(res(k))), 4) for k in range(4)},
+            **{f"first_correction_residual_ratio_p{p}": round(float(r), 2) for p, r in zip((10, 50, 90), ratio)},
             "share_du2_under_tolerance": round(float(np.mean(np.array(du(2)) < newton.displacement_rtol)), 2),
             "steps_held_by_the_cap": held, "displacement_rtol": newton.displacement_rtol,
             "residual_cap": newton.residual_cap}
