@@ -2,6 +2,8 @@
 # Run the test suite inside a Debian 13 (trixie) root: dolfinx 0.9, YADE 2025.2, Python 3.13.
 # Proves the release this machine is not on. Needs root, debootstrap, ~4.5 GB and a few minutes
 # the first time; later runs reuse the root. Usage: bash bench/debian13.sh [ROOT_DIR] [pytest args]
+# or, for a make target instead of the tests, bash bench/debian13.sh ROOT_DIR make TARGET [VAR=VALUE]
+# (its outputs stay in ROOT_DIR/work/multiscale until the next run)
 set -euo pipefail
 ROOT_DIR=${1:-/var/tmp/multiscale-debian13}
 shift || true
@@ -36,5 +38,10 @@ mkdir -p "$ROOT_DIR/work"
 rm -rf "$ROOT_DIR/work/multiscale" && mkdir -p "$ROOT_DIR/work/multiscale"
 git -C "$PROJECT" ls-files -z --cached --others --exclude-standard | \
   (cd "$PROJECT" && xargs -0 cp --parents -t "$ROOT_DIR/work/multiscale")
-echo "Debian $(cat "$ROOT_DIR/etc/debian_version") root ready; running the tests there"
-chroot "$ROOT_DIR" bash -c "cd /work/multiscale && make setup && .venv/bin/python -m pytest -q $*"
+if [ "${1:-}" = make ]; then
+  echo "Debian $(cat "$ROOT_DIR/etc/debian_version") root ready; running $* there"
+  chroot "$ROOT_DIR" bash -c "cd /work/multiscale && make setup && $*"
+else
+  echo "Debian $(cat "$ROOT_DIR/etc/debian_version") root ready; running the tests there"
+  chroot "$ROOT_DIR" bash -c "cd /work/multiscale && make setup && .venv/bin/python -m pytest -q $*"
+fi
