@@ -91,7 +91,10 @@ COMMITTED = {"biaxial-{case}": "docs/paper/{case}", "paper-{case}-reference": "d
              "paper-{case}-carry5": "docs/paper/{case}-carry5", "paper-{case}-k5e4": "docs/paper/{case}-k5e4",
              "paper-{case}-k5e4-twin": "docs/paper/{case}-k5e4-twin",
              "paper-{case}-aitken1.8": "docs/paper/{case}-aitken1.8",
-             "paper-{case}-aitken1.8-twin": "docs/paper/{case}-aitken1.8-twin"}
+             "paper-{case}-aitken1.8-twin": "docs/paper/{case}-aitken1.8-twin",
+             # make paper of f4b7352 inside the Debian 13 root (YADE 2025.2, dolfinx 0.9: bash bench/debian13.sh
+             # ROOT make paper WORKERS=2), its run folder copied out under this name
+             "biaxial-{case}-debian13": "docs/paper/{case}-debian13"}
 # (run, against) pairs by COMMITTED's keys
 PAIRS = [("biaxial-{case}", "paper-{case}-reference"), ("biaxial-{case}", "paper-{case}-k5e4"),
          ("biaxial-{case}", "paper-{case}-k5e4-twin"), ("biaxial-{case}", "biaxial-{case}-d273299"),
@@ -121,7 +124,9 @@ PAIRS = [("biaxial-{case}", "paper-{case}-reference"), ("biaxial-{case}", "paper
          ("paper-{case}-k5e4-twin", "paper-{case}-k5e4"),
          ("paper-{case}-aitken1.8", "paper-{case}-reference"), ("paper-{case}-aitken1.8", "biaxial-{case}"),
          ("paper-{case}-aitken1.8", "paper-{case}-k5e4-twin"), ("paper-{case}-aitken1.8-twin", "paper-{case}-reference"),
-         ("paper-{case}-aitken1.8-twin", "paper-{case}-aitken1.8"), ("paper-{case}-aitken1.8-twin", "biaxial-{case}")]
+         ("paper-{case}-aitken1.8-twin", "paper-{case}-aitken1.8"), ("paper-{case}-aitken1.8-twin", "biaxial-{case}"),
+         ("biaxial-{case}-debian13", "paper-{case}-reference"), ("biaxial-{case}-debian13", "biaxial-{case}"),
+         ("biaxial-{case}-debian13", "paper-{case}-k5e4-twin")]
 COLUMNS = ["case", "run", "run_files", "against", "against_files", "steps", "wall_s", "dem_passes_per_step", "newton_iterations_mean",
            "carried_steps", "residual_median_post_peak", "l2", "peak", "stress_at_10pc", "bands", "inclinations_deg",
            "dem_passes_per_nominal_step", "newton_iterations_per_nominal_step"]
