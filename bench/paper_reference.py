@@ -67,6 +67,11 @@ VARIANTS = {
     # plain first correction past the peak falls short (docs/speed_accuracy.md, section 4), and its twin
     "aitken1.8": ["newton.aitken_start=1.8", "output.fields_every=0"],
     "aitken1.8-twin": ["newton.aitken_start=1.8", "material.dem_steps_per_strain=5.05e4", "output.fields_every=0"],
+    # the case files' settings with a displacement tolerance of 1.2 % of a nominal step's displacement, not
+    # Guo & Zhao's 1 %: past the peak the iterate after two corrections sits at 1.04 % (median,
+    # speed_accuracy/corrections.csv), so the step ends there or one iteration later by the DEM's noise
+    "rtol1.2e-2": ["newton.displacement_rtol=1.2e-2"],
+    "rtol1.2e-2-twin": ["newton.displacement_rtol=1.2e-2", "material.dem_steps_per_strain=5.05e4", "output.fields_every=0"],
 }
 # where each run's small files (platen.csv, case.toml, run_summary.json) are committed, and its band
 # inclinations (bands.json, from the run's gauss.h5, which is not committed)
@@ -92,6 +97,8 @@ COMMITTED = {"biaxial-{case}": "docs/paper/{case}", "paper-{case}-reference": "d
              "paper-{case}-k5e4-twin": "docs/paper/{case}-k5e4-twin",
              "paper-{case}-aitken1.8": "docs/paper/{case}-aitken1.8",
              "paper-{case}-aitken1.8-twin": "docs/paper/{case}-aitken1.8-twin",
+             "paper-{case}-rtol1.2e-2": "docs/paper/{case}-rtol1.2e-2",
+             "paper-{case}-rtol1.2e-2-twin": "docs/paper/{case}-rtol1.2e-2-twin",
              # make paper of f4b7352 inside the Debian 13 root (YADE 2025.2, dolfinx 0.9: bash bench/debian13.sh
              # ROOT make paper WORKERS=2), its run folder copied out under this name
              "biaxial-{case}-debian13": "docs/paper/{case}-debian13"}
@@ -126,7 +133,11 @@ PAIRS = [("biaxial-{case}", "paper-{case}-reference"), ("biaxial-{case}", "paper
          ("paper-{case}-aitken1.8", "paper-{case}-k5e4-twin"), ("paper-{case}-aitken1.8-twin", "paper-{case}-reference"),
          ("paper-{case}-aitken1.8-twin", "paper-{case}-aitken1.8"), ("paper-{case}-aitken1.8-twin", "biaxial-{case}"),
          ("biaxial-{case}-debian13", "paper-{case}-reference"), ("biaxial-{case}-debian13", "biaxial-{case}"),
-         ("biaxial-{case}-debian13", "paper-{case}-k5e4-twin")]
+         ("biaxial-{case}-debian13", "paper-{case}-k5e4-twin"),
+         ("paper-{case}-rtol1.2e-2", "paper-{case}-reference"), ("paper-{case}-rtol1.2e-2", "biaxial-{case}"),
+         ("paper-{case}-rtol1.2e-2", "paper-{case}-k5e4-twin"),
+         ("paper-{case}-rtol1.2e-2-twin", "paper-{case}-reference"),
+         ("paper-{case}-rtol1.2e-2-twin", "paper-{case}-rtol1.2e-2"), ("paper-{case}-rtol1.2e-2-twin", "biaxial-{case}")]
 COLUMNS = ["case", "run", "run_files", "against", "against_files", "steps", "wall_s", "dem_passes_per_step", "newton_iterations_mean",
            "carried_steps", "residual_median_post_peak", "l2", "peak", "stress_at_10pc", "bands", "inclinations_deg",
            "dem_passes_per_nominal_step", "newton_iterations_per_nominal_step"]
