@@ -100,7 +100,9 @@ COMMITTED = {"biaxial-{case}": "docs/paper/{case}", "paper-{case}-reference": "d
              "paper-{case}-rtol1.2e-2": "docs/paper/{case}-rtol1.2e-2",
              "paper-{case}-rtol1.2e-2-twin": "docs/paper/{case}-rtol1.2e-2-twin",
              # make paper of f4b7352 inside the Debian 13 root (YADE 2025.2, dolfinx 0.9: bash bench/debian13.sh
-             # ROOT make paper WORKERS=2), its run folder copied out under this name
+             # ROOT make paper WORKERS=2), its run folder copied out under this name; report.keep_run_files
+             # resolves the packing against this tree, so the committed case.toml's packing was set back
+             # by hand to the root-relative path that tree used (rve/rve_400.yade.bin)
              "biaxial-{case}-debian13": "docs/paper/{case}-debian13"}
 # (run, against) pairs by COMMITTED's keys
 PAIRS = [("biaxial-{case}", "paper-{case}-reference"), ("biaxial-{case}", "paper-{case}-k5e4"),
