@@ -7,8 +7,8 @@ over the first trial's (10th, 50th, 90th percentile), the share of steps whose d
 already under newton.displacement_rtol (those end at their third iteration), and the steps that end
 later because their residual stays above newton.residual_cap while du is under the tolerance.
 
-Writes OUT (default docs/speed_accuracy/corrections.csv), a row per run folder given (default the
-committed make paper runs, docs/paper/smooth and docs/paper/rough).
+Writes OUT (default docs/speed_accuracy/corrections.csv), a row per run folder given (default RUNS,
+the committed runs the file holds).
 """
 import argparse
 import csv
@@ -22,6 +22,11 @@ from multiscale import cases
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 FROM_STEP = 40
+# the runs speed_accuracy/corrections.csv holds, in its order: the default, so that a bare run remakes it
+RUNS = [os.path.join("docs", "paper", r) for r in (
+    "smooth", "rough", "smooth-k5e4-twin", "rough-k5e4-twin", "smooth-d273299", "rough-d273299", "smooth-carry5",
+    "smooth-aitken1.8", "rough-aitken1.8", "smooth-aitken1.8-twin", "rough-aitken1.8-twin", "smooth-debian13",
+    "rough-debian13", "smooth-rtol1.2e-2", "smooth-rtol1.2e-2-twin", "smooth-rtol1.2e-2-k-1%", "rough-rtol1.2e-2")]
 
 
 def iterations(folder):
@@ -56,10 +61,10 @@ def row(folder):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--run", action="append", help="a folder with residuals.csv and case.toml, relative to the "
-                    "project root (default: docs/paper/smooth and docs/paper/rough)")
+                    "project root (default: the committed runs in RUNS)")
     ap.add_argument("--out", default=os.path.join("docs", "speed_accuracy", "corrections.csv"))
     a = ap.parse_args(argv)
-    rows = [row(f) for f in a.run or [os.path.join("docs", "paper", c) for c in ("smooth", "rough")]]
+    rows = [row(f) for f in a.run or RUNS]
     write_rows(a.out, rows)
     return 0
 
