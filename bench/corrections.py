@@ -6,19 +6,24 @@ the median du and residual after 0, 1, 2 and 3 corrections, the residual after t
 over the first trial's (10th, 50th, 90th percentile), the share of steps whose du after two corrections is
 already under newton.displacement_rtol (those end at their third iteration), and the steps that end
 later because their residual stays above newton.residual_cap while du is under the tolerance.
+Over the whole run, what an iteration after a step's first costs in wall time, an estimate from the
+run's time split (run_summary.json): a correction's DEM steps, every RVE through material.min_dem_steps
+strained steps and the one at rest (relaxation not counted), at the workers' measured time per DEM step
+and spread over the workers, plus the workers' and the driver's time per trial outside DEM stepping.
 
 Writes OUT (default docs/speed_accuracy/corrections.csv), a row per run folder given (default RUNS,
 the committed runs the file holds).
 """
 import argparse
 import csv
+import json
 import os
 from collections import defaultdict
 
 import numpy as np
 
 from bench.paper_reference import write_rows
-from multiscale import cases
+from multiscale import cases, report
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 FROM_STEP = 40
@@ -26,7 +31,8 @@ FROM_STEP = 40
 RUNS = [os.path.join("docs", "paper", r) for r in (
     "smooth", "rough", "smooth-k5e4-twin", "rough-k5e4-twin", "smooth-d273299", "rough-d273299", "smooth-carry5",
     "smooth-aitken1.8", "rough-aitken1.8", "smooth-aitken1.8-twin", "rough-aitken1.8-twin", "smooth-debian13",
-    "rough-debian13", "smooth-rtol1.2e-2", "smooth-rtol1.2e-2-twin", "smooth-rtol1.2e-2-k-1%", "rough-rtol1.2e-2")]
+    "rough-debian13", "smooth-rtol1.2e-2", "smooth-rtol1.2e-2-twin", "smooth-rtol1.2e-2-k-1%", "rough-rtol1.2e-2",
+    "smooth-rtol1.5e-2", "smooth-rtol1.5e-2-twin", "smooth-rtol1.2e-2-carry5", "smooth-rtol1.2e-2-carry5-twin")]
 
 
 def iterations(folder):
@@ -38,8 +44,24 @@ def iterations(folder):
     return out
 
 
+def correction_seconds(folder, case, n_points, dem_ms_per_step):
+    """(wall seconds of one correction, the run's seconds from start to end): an estimate (module doc)."""
+    seg = json.load(open(os.path.join(ROOT, folder, "run_summary.json")))["segments"]
+    total = lambda k: sum(g[k] for g in seg)
+    workers = seg[0]["workers"]
+    dem = n_points * (case.material.min_dem_steps + 1) * dem_ms_per_step * 1e-3 / workers
+    worker_overhead = (total("trial_seconds") - total("dem_seconds")) / total("trials") / workers
+    # the steps' wall time less the slowest worker's trials: the FEM assembly and solve, the messages
+    driver = (total("wall_seconds") - total("trial_seconds_max")) / total("trials")
+    return dem + worker_overhead + driver, total("run_seconds")
+
+
 def row(folder):
-    newton = cases.load(os.path.join(ROOT, folder, "case.toml")).newton
+    case = cases.load(os.path.join(ROOT, folder, "case.toml"))
+    newton = case.newton
+    n_points = 4 * case.problem.nx * case.problem.ny  # 2 x 2 Gauss points per cell (the biaxial mesh)
+    record = report.run_record(os.path.join(ROOT, folder), n_points)
+    corr, run_s = correction_seconds(folder, case, n_points, record["dem_ms_per_step"])
     steps = [v for (s, _), v in sorted(iterations(folder).items()) if s >= FROM_STEP]
     du = lambda k: [v[k][1] for v in steps if len(v) > k]
     res = lambda k: [v[k][0] for v in steps if len(v) > k]
@@ -55,7 +77,9 @@ def row(folder):
             **{f"first_correction_residual_ratio_p{p}": round(float(r), 2) for p, r in zip((10, 50, 90), ratio)},
             "share_du2_under_tolerance": round(float(np.mean(np.array(du(2)) < newton.displacement_rtol)), 2),
             "steps_held_by_the_cap": held, "displacement_rtol": newton.displacement_rtol,
-            "residual_cap": newton.residual_cap}
+            "residual_cap": newton.residual_cap,
+            "run_iterations_mean": round(record["newton_iterations_mean"], 2),
+            "correction_seconds_est": round(corr, 3), "run_seconds": round(run_s, 1)}
 
 
 def main(argv=None):

@@ -74,6 +74,13 @@ VARIANTS = {
     "rtol1.2e-2-twin": ["newton.displacement_rtol=1.2e-2", "material.dem_steps_per_strain=5.05e4", "output.fields_every=0"],
     # a third run of it, k - 1 %: whether the smooth band splits or widens with the tolerance or by chaos
     "rtol1.2e-2-k-1%": ["newton.displacement_rtol=1.2e-2", "material.dem_steps_per_strain=4.95e4", "output.fields_every=0"],
+    # 1.5 %, where a replay of the committed residuals.csv put the smooth count at 3.5-4.0 (an estimate), and its twin
+    "rtol1.5e-2": ["newton.displacement_rtol=1.5e-2"],
+    "rtol1.5e-2-twin": ["newton.displacement_rtol=1.5e-2", "material.dem_steps_per_strain=5.05e4", "output.fields_every=0"],
+    # 1.2 % with a step still moving carried from iteration 5, not 8 (carry5): the drop's steps end earlier
+    "rtol1.2e-2-carry5": ["newton.displacement_rtol=1.2e-2", "newton.carry_after=5"],
+    "rtol1.2e-2-carry5-twin": ["newton.displacement_rtol=1.2e-2", "newton.carry_after=5",
+                               "material.dem_steps_per_strain=5.05e4", "output.fields_every=0"],
 }
 # where each run's small files (platen.csv, case.toml, run_summary.json) are committed, and its band
 # inclinations (bands.json, from the run's gauss.h5, which is not committed)
@@ -102,6 +109,10 @@ COMMITTED = {"biaxial-{case}": "docs/paper/{case}", "paper-{case}-reference": "d
              "paper-{case}-rtol1.2e-2": "docs/paper/{case}-rtol1.2e-2",
              "paper-{case}-rtol1.2e-2-twin": "docs/paper/{case}-rtol1.2e-2-twin",
              "paper-{case}-rtol1.2e-2-k-1%": "docs/paper/{case}-rtol1.2e-2-k-1%",
+             "paper-{case}-rtol1.5e-2": "docs/paper/{case}-rtol1.5e-2",
+             "paper-{case}-rtol1.5e-2-twin": "docs/paper/{case}-rtol1.5e-2-twin",
+             "paper-{case}-rtol1.2e-2-carry5": "docs/paper/{case}-rtol1.2e-2-carry5",
+             "paper-{case}-rtol1.2e-2-carry5-twin": "docs/paper/{case}-rtol1.2e-2-carry5-twin",
              # make paper of f4b7352 inside the Debian 13 root (YADE 2025.2, dolfinx 0.9: bash bench/debian13.sh
              # ROOT make paper WORKERS=2), its run folder copied out under this name; report.keep_run_files
              # resolves the packing against this tree, so the committed case.toml's packing was set back
@@ -143,7 +154,16 @@ PAIRS = [("biaxial-{case}", "paper-{case}-reference"), ("biaxial-{case}", "paper
          ("paper-{case}-rtol1.2e-2", "paper-{case}-k5e4-twin"),
          ("paper-{case}-rtol1.2e-2-twin", "paper-{case}-reference"),
          ("paper-{case}-rtol1.2e-2-twin", "paper-{case}-rtol1.2e-2"), ("paper-{case}-rtol1.2e-2-twin", "biaxial-{case}"),
-         ("paper-{case}-rtol1.2e-2-k-1%", "paper-{case}-reference"), ("paper-{case}-rtol1.2e-2-k-1%", "biaxial-{case}")]
+         ("paper-{case}-rtol1.2e-2-k-1%", "paper-{case}-reference"), ("paper-{case}-rtol1.2e-2-k-1%", "biaxial-{case}"),
+         ("paper-{case}-rtol1.5e-2", "paper-{case}-reference"), ("paper-{case}-rtol1.5e-2", "biaxial-{case}"),
+         ("paper-{case}-rtol1.5e-2", "paper-{case}-k5e4-twin"),
+         ("paper-{case}-rtol1.5e-2-twin", "paper-{case}-reference"),
+         ("paper-{case}-rtol1.5e-2-twin", "paper-{case}-rtol1.5e-2"), ("paper-{case}-rtol1.5e-2-twin", "biaxial-{case}"),
+         ("paper-{case}-rtol1.2e-2-carry5", "paper-{case}-reference"), ("paper-{case}-rtol1.2e-2-carry5", "biaxial-{case}"),
+         ("paper-{case}-rtol1.2e-2-carry5", "paper-{case}-k5e4-twin"),
+         ("paper-{case}-rtol1.2e-2-carry5-twin", "paper-{case}-reference"),
+         ("paper-{case}-rtol1.2e-2-carry5-twin", "paper-{case}-rtol1.2e-2-carry5"),
+         ("paper-{case}-rtol1.2e-2-carry5-twin", "biaxial-{case}")]
 COLUMNS = ["case", "run", "run_files", "against", "against_files", "steps", "wall_s", "dem_passes_per_step", "newton_iterations_mean",
            "carried_steps", "residual_median_post_peak", "l2", "peak", "stress_at_10pc", "bands", "inclinations_deg",
            "dem_passes_per_nominal_step", "newton_iterations_per_nominal_step"]
