@@ -9,7 +9,9 @@ later because their residual stays above newton.residual_cap while du is under t
 Over the whole run, what an iteration after a step's first costs in wall time, an estimate from the
 run's time split (run_summary.json): a correction's DEM steps, every RVE through material.min_dem_steps
 strained steps and the one at rest (relaxation not counted), at the workers' measured time per DEM step
-and spread over the workers, plus the workers' and the driver's time per trial outside DEM stepping.
+and spread over the workers, plus the workers' time per trial outside DEM stepping and the trial's round
+trip beyond the slowest worker (the messages). The FEM's assembly and solve are not in the time split and
+not counted (a few milliseconds an iteration on the paper mesh).
 
 Writes OUT (default docs/speed_accuracy/corrections.csv), a row per run folder given (default RUNS,
 the committed runs the file holds).
@@ -51,9 +53,9 @@ def correction_seconds(folder, case, n_points, dem_ms_per_step):
     workers = seg[0]["workers"]
     dem = n_points * (case.material.min_dem_steps + 1) * dem_ms_per_step * 1e-3 / workers
     worker_overhead = (total("trial_seconds") - total("dem_seconds")) / total("trials") / workers
-    # the steps' wall time less the slowest worker's trials: the FEM assembly and solve, the messages
-    driver = (total("wall_seconds") - total("trial_seconds_max")) / total("trials")
-    return dem + worker_overhead + driver, total("run_seconds")
+    # the driver's wait for the trials less the slowest worker's time in them: the messages
+    messages = (total("wall_seconds") - total("trial_seconds_max")) / total("trials")
+    return dem + worker_overhead + messages, total("run_seconds")
 
 
 def row(folder):
