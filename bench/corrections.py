@@ -34,7 +34,8 @@ RUNS = [os.path.join("docs", "paper", r) for r in (
     "smooth", "rough", "smooth-k5e4-twin", "rough-k5e4-twin", "smooth-d273299", "rough-d273299", "smooth-carry5",
     "smooth-aitken1.8", "rough-aitken1.8", "smooth-aitken1.8-twin", "rough-aitken1.8-twin", "smooth-debian13",
     "rough-debian13", "smooth-rtol1.2e-2", "smooth-rtol1.2e-2-twin", "smooth-rtol1.2e-2-k-1%", "rough-rtol1.2e-2",
-    "smooth-rtol1.5e-2", "smooth-rtol1.5e-2-twin", "smooth-rtol1.2e-2-carry5", "smooth-rtol1.2e-2-carry5-twin")]
+    "smooth-rtol1.5e-2", "smooth-rtol1.5e-2-twin", "smooth-rtol1.2e-2-carry5", "smooth-rtol1.2e-2-carry5-twin",
+    "rough-rtol1.5e-2")]
 
 
 def iterations(folder):
