@@ -83,41 +83,25 @@ VARIANTS = {
                                "material.dem_steps_per_strain=5.05e4", "output.fields_every=0"],
 }
 # where each run's small files (platen.csv, case.toml, run_summary.json) are committed, and its band
-# inclinations (bands.json, from the run's gauss.h5, which is not committed)
-COMMITTED = {"biaxial-{case}": "docs/paper/{case}", "paper-{case}-reference": "docs/paper/{case}-reference",
-             # the make paper run at k = 7e4 with accept_stalled (a fresh clone of d273299); its run folder
-             # is kept under this name where it is kept
-             "biaxial-{case}-d273299": "docs/paper/{case}-d273299",
-             "paper-{case}-check0.05": "docs/paper/{case}-check0.05",
-             "paper-{case}-k+1%": "docs/paper/{case}-spread",
-             "biaxial-{case}-constant": "docs/paper/{case}-constant",
-             "paper-{case}-constant-k+1%": "docs/paper/{case}-constant-spread",
-             "paper-{case}-refine": "docs/paper/{case}-refine",
-             "paper-{case}-tolerance": "docs/paper/{case}-tolerance",
-             "paper-{case}-half-step": "docs/paper/{case}-half-step",
-             # the case files' settings, run by `--run unbalanced` of commit 2e17860 on the host of the
-             # runs above, before they were the case files': against biaxial-{case}, round-off alone
-             "paper-{case}-unbalanced": "docs/paper/{case}-unbalanced",
-             "paper-{case}-twin": "docs/paper/{case}-twin", "paper-{case}-k7e4": "docs/paper/{case}-k7e4",
-             "paper-{case}-k7e4-twin": "docs/paper/{case}-k7e4-twin",
-             # the make paper run at k = 1e5 without accept_stalled (commit ccec6fd)
-             "paper-{case}-k1e5": "docs/paper/{case}-k1e5",
-             "paper-{case}-carry5": "docs/paper/{case}-carry5", "paper-{case}-k5e4": "docs/paper/{case}-k5e4",
-             "paper-{case}-k5e4-twin": "docs/paper/{case}-k5e4-twin",
-             "paper-{case}-aitken1.8": "docs/paper/{case}-aitken1.8",
-             "paper-{case}-aitken1.8-twin": "docs/paper/{case}-aitken1.8-twin",
-             "paper-{case}-rtol1.2e-2": "docs/paper/{case}-rtol1.2e-2",
-             "paper-{case}-rtol1.2e-2-twin": "docs/paper/{case}-rtol1.2e-2-twin",
-             "paper-{case}-rtol1.2e-2-k-1%": "docs/paper/{case}-rtol1.2e-2-k-1%",
-             "paper-{case}-rtol1.5e-2": "docs/paper/{case}-rtol1.5e-2",
-             "paper-{case}-rtol1.5e-2-twin": "docs/paper/{case}-rtol1.5e-2-twin",
-             "paper-{case}-rtol1.2e-2-carry5": "docs/paper/{case}-rtol1.2e-2-carry5",
-             "paper-{case}-rtol1.2e-2-carry5-twin": "docs/paper/{case}-rtol1.2e-2-carry5-twin",
-             # make paper of f4b7352 inside the Debian 13 root (YADE 2025.2, dolfinx 0.9: bash bench/debian13.sh
-             # ROOT make paper WORKERS=2), its run folder copied out under this name; report.keep_run_files
-             # resolves the packing against this tree, so the committed case.toml's packing was set back
-             # by hand to the root-relative path that tree used (rve/rve_400.yade.bin)
-             "biaxial-{case}-debian13": "docs/paper/{case}-debian13"}
+# inclinations (bands.json, from the run's gauss.h5, which is not committed): a variant V's run folder
+# runs/paper-{case}-V under docs/paper/{case}-V, but for the spread runs (k+1%: {case}-spread); the runs
+# that no variant here makes under the names below
+COMMITTED = {f"paper-{{case}}-{v}": f"docs/paper/{{case}}-{'spread' if v == 'k+1%' else v}" for v in VARIANTS}
+COMMITTED.update({
+    "biaxial-{case}": "docs/paper/{case}",
+    # the make paper run at k = 7e4 with accept_stalled (a fresh clone of d273299); its run folder
+    # is kept under this name where it is kept
+    "biaxial-{case}-d273299": "docs/paper/{case}-d273299",
+    "biaxial-{case}-constant": "docs/paper/{case}-constant",
+    "paper-{case}-constant-k+1%": "docs/paper/{case}-constant-spread",
+    # the case files' settings, run by `--run unbalanced` of commit 2e17860 on the host of the
+    # runs above, before they were the case files': against biaxial-{case}, round-off alone
+    "paper-{case}-unbalanced": "docs/paper/{case}-unbalanced",
+    # make paper of f4b7352 inside the Debian 13 root (YADE 2025.2, dolfinx 0.9: bash bench/debian13.sh
+    # ROOT make paper WORKERS=2), its run folder copied out under this name; report.keep_run_files
+    # resolves the packing against this tree, so the committed case.toml's packing was set back
+    # by hand to the root-relative path that tree used (rve/rve_400.yade.bin)
+    "biaxial-{case}-debian13": "docs/paper/{case}-debian13"})
 # (run, against) pairs by COMMITTED's keys
 PAIRS = [("biaxial-{case}", "paper-{case}-reference"), ("biaxial-{case}", "paper-{case}-k5e4"),
          ("biaxial-{case}", "paper-{case}-k5e4-twin"), ("biaxial-{case}", "biaxial-{case}-d273299"),
