@@ -1,6 +1,8 @@
 """Checkpoints: a folder per converged step, written atomically (a temporary folder, then a
 rename), holding the FEM state (mesh coordinates, accumulated strain, the load, the records
-so far) and the material's committed state (the RVE packings). The two newest are kept.
+so far), the material's committed state (the RVE packings) and copies of the run's output files
+that HDF5 updates in place (gauss.h5, the fields: a kill while one is written can leave it
+unreadable, and a resume puts the copies back). The two newest are kept.
 MANIFEST.json, written last, holds every file's SHA-256: a resume checks them."""
 import hashlib
 import json
@@ -71,9 +73,10 @@ def verify(directory):
     return True
 
 
-def save_checkpoint(directory, model, material, state, go_on=True):
+def save_checkpoint(directory, model, material, state, go_on=True, outputs=()):
     """Write directory/step_NNNNNN atomically; keep the two newest. go_on: the run continues,
-    from the files (as a resume from them would: the same numbers, resumed or not)."""
+    from the files (as a resume from them would: the same numbers, resumed or not). outputs: the
+    run's files (closed, as of this step) copied in under their own names, where they exist."""
     os.makedirs(directory, exist_ok=True)
     final = os.path.join(directory, f"step_{state.step:06d}")
     if os.path.isdir(final):
@@ -88,6 +91,9 @@ def save_checkpoint(directory, model, material, state, go_on=True):
              residual=np.zeros(0) if state.residual is None else state.residual,
              last_du=np.zeros(0) if state.last_du is None else state.last_du, last_h=state.last_h, **rec)
     material.save_state(tmp)
+    for path in outputs:
+        if os.path.isfile(path):
+            shutil.copyfile(path, os.path.join(tmp, os.path.basename(path)))
     _write_manifest(tmp)
     os.rename(tmp, final)
     for old in sorted(_complete_checkpoints(directory))[:-2]:

@@ -537,21 +537,27 @@ class Model:
 class FieldWriter:
     """XDMF/HDF5 time series on the reference mesh: the displacement (CG1, from the
     geometry-node motion; warp by vector 'displacement' in ParaView) and cell fields
-    (DG0, the L2 projection of Gauss-point data: quadrature-weighted cell means)."""
+    (DG0, the L2 projection of Gauss-point data: quadrature-weighted cell means).
 
-    def __init__(self, model, path):
-        self.model = model
+    The file is opened for each step's write and closed after it: an HDF5 file left open is
+    unreadable after a kill, all of it, while a closed one is whole and can be copied into a
+    checkpoint. append: go on with a file an earlier writer closed (a resume)."""
+
+    def __init__(self, model, path, append=False):
+        self.model, self.path = model, str(path)
         msh = model.mesh
         self.U = _lagrange_space(msh, 1, shape=(2,))
         self.W = _lagrange_space(msh, 0, family="DG")
         self._cg1 = _dofmap_array(self.U.dofmap)  # same local vertex order as the geometry dofmap
         self.u = fem.Function(self.U, name="displacement")
         self.fields = {}
-        self.file = dolfinx.io.XDMFFile(msh.comm, str(path), "w")
+        if append:
+            return
         current = model.coordinates()
         model.set_coordinates(model.x0)  # the grid is written once, in the reference configuration
         try:
-            self.file.write_mesh(msh)
+            with dolfinx.io.XDMFFile(msh.comm, self.path, "w") as f:
+                f.write_mesh(msh)
         finally:
             model.set_coordinates(current)
 
@@ -560,16 +566,18 @@ class FieldWriter:
         m = self.model
         disp = m.coordinates() - m.x0
         self.u.x.array.reshape(-1, 2)[self._cg1.reshape(-1)] = disp[m._gdofs.reshape(-1)]
-        self.file.write_function(self.u, t)
         w = m.gauss_weights().reshape(m.n_cells, m.n_qp)
         wdofs = _dofmap_array(self.W.dofmap).reshape(-1)
-        for name, vals in gauss_fields.items():
-            f = self.fields.get(name)
-            if f is None:
-                f = self.fields[name] = fem.Function(self.W, name=name)
-            vals = np.asarray(vals, dtype=float).reshape(m.n_cells, m.n_qp)
-            f.x.array[wdofs] = (vals * w).sum(axis=1) / w.sum(axis=1)
-            self.file.write_function(f, t)
+        with dolfinx.io.XDMFFile(m.mesh.comm, self.path, "a") as file:
+            file.write_function(self.u, t)
+            for name, vals in gauss_fields.items():
+                f = self.fields.get(name)
+                if f is None:
+                    f = self.fields[name] = fem.Function(self.W, name=name)
+                vals = np.asarray(vals, dtype=float).reshape(m.n_cells, m.n_qp)
+                f.x.array[wdofs] = (vals * w).sum(axis=1) / w.sum(axis=1)
+                file.write_function(f, t)
 
-    def close(self):
-        self.file.close()
+    def files(self):
+        """The XDMF file and its HDF5 data, closed between writes."""
+        return self.path, self.path[:-len(".xdmf")] + ".h5"

@@ -5,20 +5,26 @@
   <record file>  one row per converged step, flushed at once (the problem names it:
                  biaxial platen.csv, footing footing.csv; columns: solver.record_fields)
   residuals.csv  one row per Newton iteration (step, attempt, iteration, residual, du)
-  gauss.h5       raw Gauss-point data, group step_NNNNNN per saved step (file opened per write)
-  fields*.xdmf   ParaView: displacement (CG1) and DG0 cell means of Gauss-point fields
+  gauss.h5       raw Gauss-point data, group step_NNNNNN per saved step
+  fields.xdmf    ParaView: displacement (CG1) and DG0 cell means of Gauss-point fields (+ fields.h5)
+                 (each of these opened per write; each checkpoint keeps a copy)
   checkpoint/    see multiscale.checkpoint
-A resumed run first cuts the record file, residuals.csv and gauss.h5 back to the checkpoint
-step (rewritten via a temporary file and an atomic rename) and writes its fields to a new
-fields_from_NNNNNN.xdmf, so each file describes one consistent history.
+A resumed run first cuts the record file and residuals.csv back to the checkpoint step
+(rewritten via a temporary file and an atomic rename) and puts back the checkpoint's copies of
+gauss.h5 and the fields the same way (HDF5 updates a file in place: a run killed while writing
+one can leave it unreadable), so each file describes one consistent history. (A checkpoint of
+an older version holds no copies: gauss.h5 is then cut back in place, and the fields go on in a
+new fields_from_NNNNNN.xdmf.)
 """
 import csv
 import logging
 import os
+import shutil
 
 import h5py
 import numpy as np
 
+from multiscale.cases import CaseError
 from multiscale.solver import record_fields
 from multiscale.tensors import fabric_anisotropy, mean_and_deviatoric, shear_strain
 
@@ -83,10 +89,29 @@ def _truncate_csv(path, fields, last_step):
     os.replace(tmp, path)
 
 
+def _put_back(checkpoint_path, name, directory):
+    """A checkpoint's copy of an output file in place of the run's (whole, or not at all)."""
+    tmp = os.path.join(directory, name + ".tmp")
+    shutil.copyfile(os.path.join(checkpoint_path, name), tmp)
+    os.replace(tmp, os.path.join(directory, name))
+
+
+def _cut_gauss(path, last_step):
+    try:
+        with h5py.File(path, "a") as h5:
+            for name in list(h5):
+                if int(name.split("_")[1]) > last_step:
+                    del h5[name]
+    except (OSError, KeyError) as exc:
+        raise CaseError(f"cannot resume: {path} is damaged ({exc}), and the checkpoint of step {last_step} holds no "
+                        "copy of it (an older version wrote it); move the file aside to resume with a new one") from None
+
+
 class RunOutput:
     """Per-step writers for one run folder (see the module docstring)."""
 
-    def __init__(self, directory, case, case_toml, problem, model, resume_step=None, write_fields=True):
+    def __init__(self, directory, case, case_toml, problem, model, resume_step=None, write_fields=True,
+                 checkpoint_path=None):
         self.dir = directory
         self.case = case
         self.model = model
@@ -100,6 +125,7 @@ class RunOutput:
         with open(tmp, "w") as fh:
             fh.write(case_toml)
         os.replace(tmp, os.path.join(directory, "case.toml"))
+        append = False  # the fields go on in the checkpoint's copy of their file
         if resume_step is None:
             if os.path.exists(self.gauss_path):  # a run repeated from its start (a worker failed)
                 os.remove(self.gauss_path)
@@ -110,16 +136,26 @@ class RunOutput:
         else:
             _truncate_csv(self.record_path, self.columns, resume_step)
             _truncate_csv(self.residual_path, RESIDUAL_FIELDS, resume_step)
-            if os.path.exists(self.gauss_path):
-                with h5py.File(self.gauss_path, "a") as h5:
-                    for name in list(h5):
-                        if int(name.split("_")[1]) > resume_step:
-                            del h5[name]
-            xdmf = f"fields_from_{resume_step:06d}.xdmf"
+            kept = os.listdir(checkpoint_path) if checkpoint_path is not None else []
+            if os.path.basename(self.gauss_path) in kept:
+                _put_back(checkpoint_path, os.path.basename(self.gauss_path), directory)
+            elif os.path.exists(self.gauss_path):  # no copy: none written by then, or an older checkpoint
+                _cut_gauss(self.gauss_path, resume_step)
+            xdmf = next((n for n in sorted(kept) if n.startswith("fields") and n.endswith(".xdmf")
+                         and n[:-len(".xdmf")] + ".h5" in kept), None)
+            append = xdmf is not None and write_fields and bool(case.output.fields_every)
+            for name in (xdmf, xdmf[:-len(".xdmf")] + ".h5") if append else ():
+                _put_back(checkpoint_path, name, directory)
+            if not append:  # an older checkpoint: its fields go on in a file of their own
+                xdmf = f"fields_from_{resume_step:06d}.xdmf"
         self.fields = None
         if write_fields and case.output.fields_every:
             from multiscale.fem import FieldWriter
-            self.fields = FieldWriter(model, os.path.join(directory, xdmf))
+            self.fields = FieldWriter(model, os.path.join(directory, xdmf), append=append)
+
+    def checkpoint_files(self):
+        """The files updated in place (closed between steps) that each checkpoint keeps a copy of."""
+        return (self.gauss_path,) + (self.fields.files() if self.fields is not None else ())
 
     def _append(self, path, row):
         with open(path, "a", newline="") as fh:
@@ -161,6 +197,4 @@ class RunOutput:
                 g[k] = np.asarray(a)
 
     def close(self):
-        if self.fields is not None:
-            self.fields.close()
-            self.fields = None
+        self.fields = None  # its file is closed after each write

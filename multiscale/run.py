@@ -184,7 +184,8 @@ def _run_once(case, out_dir, resume, material, changed):
             finished = lo.target - state.load <= 1e-9 * lo.increment or (lo.steps and state.step >= lo.steps)
             if resume is True and not finished:  # re-running a finished run (make paper again) is not a resume
                 _record_event(out_dir, "resumes", {"from_step": int(state.step), "changed": changed or {}})
-        output = RunOutput(out_dir, case, cases.to_toml(case), problem, model, None if state is None else state.step)
+        output = RunOutput(out_dir, case, cases.to_toml(case), problem, model, None if state is None else state.step,
+                           checkpoint_path=path)
         log.info("run %s: %s; %d Gauss points, increment %g, target %g of %s", out_dir, problem.describe(),
                  model.n_points, lo.increment, lo.target, problem.load_name)
         started, output_seconds, final, first = time.perf_counter(), [0.0], [state], [None]
@@ -201,7 +202,7 @@ def _run_once(case, out_dir, resume, material, changed):
             return solver.run(problem, model, material, case.newton, lo.increment, target=lo.target,
                               n_steps=lo.steps or None, state=state, on_step=on_step,
                               on_iteration=output.log_iteration, checkpoint_dir=checkpoint_dir,
-                              checkpoint_every=case.output.checkpoint_every)
+                              checkpoint_every=case.output.checkpoint_every, checkpoint_outputs=output.checkpoint_files())
         except WorkerError as exc:
             exc.step = (final[0].step if final[0] is not None else 0) + 1  # the step it failed in
             raise

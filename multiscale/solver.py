@@ -300,12 +300,13 @@ def small_step_settings(settings):
 # ---------------------------------------------------------------- the load program
 
 def run(problem, model, material, settings, increment, target=None, n_steps=None, state=None,
-        on_step=None, on_iteration=None, checkpoint_dir=None, checkpoint_every=0):
+        on_step=None, on_iteration=None, checkpoint_dir=None, checkpoint_every=0, checkpoint_outputs=()):
     """Load-step until the load parameter reaches ``target`` or ``n_steps`` converged steps
     in total, whichever comes first. Returns the final State.
 
     on_step(model, material, state, record, stress) is called after each converged step,
-    on_iteration(step, attempt, iteration, residual, du) after each Newton iteration."""
+    on_iteration(step, attempt, iteration, residual, du) after each Newton iteration.
+    checkpoint_outputs: the output files each checkpoint keeps a copy of (save_checkpoint)."""
     if target is None and n_steps is None:
         raise ValueError("give target or n_steps")
     if not increment > 0:
@@ -317,6 +318,9 @@ def run(problem, model, material, settings, increment, target=None, n_steps=None
         if n_steps is not None and state.step >= n_steps:
             return True
         return target is not None and target - state.load <= 1e-9 * increment
+
+    def save(go_on):
+        return save_checkpoint(checkpoint_dir, model, material, state, go_on=go_on, outputs=checkpoint_outputs)
 
     name = problem.load_name
     try:
@@ -354,7 +358,7 @@ def run(problem, model, material, settings, increment, target=None, n_steps=None
                     break
                 if cutbacks >= settings.max_cutbacks or result.fatal:
                     if checkpoint_dir is not None and checkpoint_every:  # the last converged state
-                        save_checkpoint(checkpoint_dir, model, material, state, go_on=False)
+                        save(False)
                     how = "(a smaller increment would not help)" if result.fatal else f"after {cutbacks} cut-backs"
                     raise ConvergenceError(
                         f"step {step} ({name} {state.load:.6g} + {h:.3g}) failed {how}: "
@@ -380,7 +384,7 @@ def run(problem, model, material, settings, increment, target=None, n_steps=None
             if on_step is not None:
                 on_step(model, material, state, record, result.stress)
             if checkpoint_dir is not None and checkpoint_every and step % checkpoint_every == 0:
-                save_checkpoint(checkpoint_dir, model, material, state, go_on=not done())
+                save(not done())
             elapsed = time.time() - t_start
             eta = _eta(elapsed, state, load_start, target, n_steps)
             shown = "  ".join(f"{k} {record[k]:.4g}" for k in problem.columns)
@@ -392,12 +396,12 @@ def run(problem, model, material, settings, increment, target=None, n_steps=None
         material.rollback()
         where = "no checkpoint written (output.checkpoint_every is 0)"
         if checkpoint_dir is not None and checkpoint_every:
-            where = f"checkpoint {save_checkpoint(checkpoint_dir, model, material, state, go_on=False)}"
+            where = f"checkpoint {save(False)}"
         msg = f"stopped by {exc} during step {state.step + 1}: results up to step {state.step} are valid, {where}"
         log.warning("%s", msg)  # the run's log says why it ended, not only the terminal
         raise Stopped(msg) from None
     if checkpoint_dir is not None and checkpoint_every and state.step % checkpoint_every:
-        save_checkpoint(checkpoint_dir, model, material, state, go_on=False)
+        save(False)
     return state
 
 

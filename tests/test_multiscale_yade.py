@@ -112,6 +112,10 @@ def test_resume_equals_uninterrupted(tiny_case, tmp_path):
     # the same case stopped after 2 steps (its last checkpoint), then resumed to the target
     r = run_cli(str(case), "--out", str(part), "--set", "loading.target=0.002")
     assert r.returncode == 0, r.stderr
+    # as a kill while HDF5 wrote it can leave it: unreadable (the checkpoint's copy is put back)
+    gauss = part / "gauss.h5"
+    with open(gauss, "r+b") as f:
+        f.truncate(gauss.stat().st_size // 2)
     r = run_cli(str(case), "--resume", str(part))
     assert r.returncode == 0, r.stderr
     same_history(full, part)

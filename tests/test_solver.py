@@ -67,6 +67,18 @@ class NanFirst(Delegating):
         return s, D
 
 
+def fields_times(run):
+    """The times of fields.xdmf's displacement series (its HDF5 file read through)."""
+    import xml.etree.ElementTree as ET
+    with h5py.File(os.path.join(run, "fields.h5")) as h5:
+        stored = len(h5["Function/displacement"])
+    grids = ET.parse(os.path.join(run, "fields.xdmf")).getroot().iter("Grid")
+    series = next(g for g in grids if g.get("Name") == "displacement" and g.get("CollectionType") == "Temporal")
+    times = [float(t.get("Value")) for t in series.iter("Time")]
+    assert len(times) == stored
+    return times
+
+
 @pytest.mark.parametrize("predictor", ["none", "previous"])
 def test_resume_equals_an_uninterrupted_run(tmp_path, predictor):
     case = tiny("loading.target=0.005", "output.checkpoint_every=2", f"newton.predictor={predictor}")
@@ -89,9 +101,40 @@ def test_resume_equals_an_uninterrupted_run(tmp_path, predictor):
         assert sorted(fa) == sorted(fb)
         for k in ("coordinates", "stress", "strain", "shear_strain"):
             np.testing.assert_allclose(fb["step_000005"][k][()], fa["step_000005"][k][()], rtol=1e-12, atol=1e-20)
-    assert os.path.exists(os.path.join(part, "fields_from_000002.xdmf"))
+    # one ParaView file for the whole run: the checkpoint's copy, continued
+    assert fields_times(part) == fields_times(full) == pytest.approx([0.001, 0.002, 0.003, 0.004, 0.005])
     with open(os.path.join(part, "run.log")) as fh:
         assert "resuming from" in fh.read()
+
+
+def test_damaged_hdf5_output_is_put_back_from_the_checkpoint_else_named(tmp_path):
+    """HDF5 updates gauss.h5 and fields.h5 in place, so a kill while one is written can leave it
+    unreadable, all of it: each checkpoint keeps a copy, which a resume puts back; a checkpoint
+    without one (an older version's) and a damaged gauss.h5 stop the resume with the file named."""
+    def interrupted(name):
+        run = str(tmp_path / name)
+        run_case(tiny("loading.target=0.004", "output.checkpoint_every=2", "loading.steps=3"), run, console=False)
+        shutil.rmtree(os.path.join(run, "checkpoint", "step_000003"))  # killed in step 3: step 2's is the newest
+        for f in ("gauss.h5", "fields.h5"):
+            with open(os.path.join(run, f), "r+b") as fh:
+                fh.truncate(os.path.getsize(fh.name) // 2)
+        return run
+
+    run = interrupted("copy")
+    run_case(tiny("loading.target=0.004", "output.checkpoint_every=2"), run, resume=True, console=False)
+    with h5py.File(os.path.join(run, "gauss.h5")) as h5:
+        assert sorted(h5) == [f"step_00000{k}" for k in (1, 2, 3, 4)] and h5["step_000004"]["stress"].shape[1] == 3
+    assert fields_times(run) == pytest.approx([0.001, 0.002, 0.003, 0.004])
+    run = interrupted("older")
+    kept = os.path.join(run, "checkpoint", "step_000002")
+    os.remove(os.path.join(kept, "gauss.h5"))
+    with open(os.path.join(kept, checkpoint.MANIFEST)) as f:
+        files = json.load(f)
+    del files["gauss.h5"]
+    with open(os.path.join(kept, checkpoint.MANIFEST), "w") as f:
+        json.dump(files, f)
+    with pytest.raises(cases.CaseError, match=r"gauss.h5 is damaged .* move the file aside"):
+        run_case(tiny("loading.target=0.004", "output.checkpoint_every=2"), run, resume=True, console=False)
 
 
 def test_nan_triggers_cutbacks_shown_in_log_and_csv_then_regrowth(tmp_path):
