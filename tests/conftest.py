@@ -3,6 +3,11 @@ import os
 import subprocess
 import sys
 
+# multiscale before anything loads numpy: it pins OpenBLAS's kernels, as in a run. The forms this
+# process JIT-compiles go into the cache every later run loads them from, and their tables of basis
+# values, computed with OpenBLAS's own choice of kernels, differed in the last digit: a run after
+# `make test` then took other bits from step 1 on (docs/reliability.md)
+import multiscale  # noqa: F401
 import pytest
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
