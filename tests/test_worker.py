@@ -417,6 +417,24 @@ def test_sigterm_stops_a_run_and_its_workers(tmp_path, rve60):
     assert (tmp_path / "run" / "checkpoint" / f"step_{last:06d}").is_dir()
 
 
+def test_the_test_process_loads_the_kernels_a_run_does():
+    """Forms this process JIT-compiles go into the cache that later runs load them from, with
+    tables OpenBLAS helped compute (docs/reliability.md): its kernels must be a run's
+    (tests/conftest.py imports multiscale before numpy)."""
+    import ctypes
+    np.ones((40, 40)) @ np.ones((40, 40))
+    with open("/proc/self/maps") as f:
+        libs = sorted({line.split()[-1] for line in f if "libopenblas" in line})
+    if not libs:
+        pytest.skip("numpy's BLAS here is not OpenBLAS")
+    core = ctypes.CDLL(libs[0]).openblas_get_corename
+    core.restype = ctypes.c_char_p
+    pinned = os.environ.get("OPENBLAS_CORETYPE")  # as multiscale set it (or the user did)
+    if pinned is None:
+        pytest.skip("no AVX2 and FMA here: multiscale pins nothing")
+    assert core().decode().lower() == pinned.lower()
+
+
 def test_openblas_kernels_are_pinned_for_the_driver_and_the_workers():
     """OpenBLAS's kernels differ in rounding from CPU to CPU; on an x86 host with AVX2 and FMA the
     driver and the worker (yade_scripts.dem) load the Haswell ones, and a user's choice is kept."""
