@@ -534,6 +534,11 @@ class Model:
 
 # ---------------------------------------------------------------- ParaView output
 
+def xdmf_data(path):
+    """The HDF5 file dolfinx's XDMFFile keeps an .xdmf file's arrays in."""
+    return str(path)[:-len(".xdmf")] + ".h5"
+
+
 class FieldWriter:
     """XDMF/HDF5 time series on the reference mesh: the displacement (CG1, from the
     geometry-node motion; warp by vector 'displacement' in ParaView) and cell fields
@@ -580,4 +585,4 @@ class FieldWriter:
 
     def files(self):
         """The XDMF file and its HDF5 data, closed between writes."""
-        return self.path, self.path[:-len(".xdmf")] + ".h5"
+        return self.path, xdmf_data(self.path)

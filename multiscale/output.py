@@ -104,7 +104,8 @@ def _cut_gauss(path, last_step):
                     del h5[name]
     except (OSError, KeyError) as exc:
         raise CaseError(f"cannot resume: {path} is damaged ({exc}), and the checkpoint of step {last_step} holds no "
-                        "copy of it (an older version wrote it); move the file aside to resume with a new one") from None
+                        "copy of it (an older version wrote it, or the file had no step yet); move the file aside to resume "
+                        "with a new one") from None
 
 
 class RunOutput:
@@ -112,6 +113,7 @@ class RunOutput:
 
     def __init__(self, directory, case, case_toml, problem, model, resume_step=None, write_fields=True,
                  checkpoint_path=None):
+        from multiscale.fem import FieldWriter, xdmf_data  # dolfinx: here, not where output.py is imported
         self.dir = directory
         self.case = case
         self.model = model
@@ -142,15 +144,14 @@ class RunOutput:
             elif os.path.exists(self.gauss_path):  # no copy: none written by then, or an older checkpoint
                 _cut_gauss(self.gauss_path, resume_step)
             xdmf = next((n for n in sorted(kept) if n.startswith("fields") and n.endswith(".xdmf")
-                         and n[:-len(".xdmf")] + ".h5" in kept), None)
+                         and xdmf_data(n) in kept), None)
             append = xdmf is not None and write_fields and bool(case.output.fields_every)
-            for name in (xdmf, xdmf[:-len(".xdmf")] + ".h5") if append else ():
+            for name in (xdmf, xdmf_data(xdmf)) if append else ():
                 _put_back(checkpoint_path, name, directory)
             if not append:  # an older checkpoint: its fields go on in a file of their own
                 xdmf = f"fields_from_{resume_step:06d}.xdmf"
         self.fields = None
         if write_fields and case.output.fields_every:
-            from multiscale.fem import FieldWriter
             self.fields = FieldWriter(model, os.path.join(directory, xdmf), append=append)
 
     def checkpoint_files(self):
