@@ -209,25 +209,29 @@ PAPER_RUN = os.path.join("docs", "paper", "smooth-constant")
 DEM_STEPS = os.path.join("docs", "scaling", "smooth_dem_steps.csv")  # its RVEs' DEM steps, a row a step
 
 
-def dem_steps_per_rve(run=os.path.join("runs", "biaxial-smooth")):
+def dem_steps_per_rve(run=os.path.join("runs", "biaxial-smooth"), keep=True):
     """Each RVE's DEM steps in each step of the paper-size smooth run (steps x RVEs), and the folder
     of that run's platen.csv and run_summary.json: the run's gauss.h5 and its folder when it is here
-    (the steps then written to DEM_STEPS), else DEM_STEPS and PAPER_RUN."""
+    (the steps then written to DEM_STEPS unless not keep), else DEM_STEPS and PAPER_RUN."""
     h5 = os.path.join(ROOT, run, "gauss.h5")
     if os.path.isfile(h5):
         import h5py
         with h5py.File(h5) as g:
             steps = np.array([g[k]["dem_steps"][()] for k in sorted(g)], dtype=np.int64)
-        np.savetxt(os.path.join(ROOT, DEM_STEPS), steps, fmt="%d", delimiter=",")
+        if keep:
+            np.savetxt(os.path.join(ROOT, DEM_STEPS), steps, fmt="%d", delimiter=",")
         return steps.astype(float), run
+    if not keep:
+        raise FileNotFoundError(f"{h5}: the run's per-RVE DEM steps are not here")
     return np.loadtxt(os.path.join(ROOT, DEM_STEPS), delimiter=",", ndmin=2), PAPER_RUN
 
 
-def measured_costs():
-    """From the paper-size smooth run: each RVE's DEM steps per Newton trial in each step (its step
+def measured_costs(run=None):
+    """From the paper-size smooth run (or another run folder with its gauss.h5: an adaptive one, whose
+    inactive points take no DEM steps): each RVE's DEM steps per Newton trial in each step (its step
     total over the step's iterations), the iterations of each step, the seconds of one DEM step of
     one RVE, and a worker's busy time over its DEM time (the rest of a trial: strain, stress, tangent)."""
-    steps, run = dem_steps_per_rve()
+    steps, run = dem_steps_per_rve() if run is None else dem_steps_per_rve(run, keep=False)
     with open(os.path.join(ROOT, run, "platen.csv")) as f:
         iters = np.array([int(r["newton_iterations"]) for r in csv.DictReader(f)])[:len(steps)]
     with open(os.path.join(ROOT, run, "run_summary.json")) as f:
@@ -297,8 +301,8 @@ PER_HOST = 16  # workers a host relay would stand for (a design: docs/scaling.md
 DEARER = 10.0  # an RVE this many times dearer than the 400-disk one (a 3D packing: not measured)
 
 
-def model(fit, fem):
-    costs = measured_costs()
+def model(fit, fem, costs=None):
+    costs = costs or measured_costs()
     rows = []
     for rves, workers in PAIRS:
         e, share = efficiency(costs, rves, workers, fit, fem)
@@ -357,7 +361,11 @@ def main(argv=None):
     ap.add_argument("--skip-runs", action="store_true", help="model from the committed runs.csv")
     ap.add_argument("--skip-transport", action="store_true", help="use the committed transport.csv")
     ap.add_argument("--out", default=os.path.join("docs", "scaling"), help="folder of the CSV files and the plot")
+    ap.add_argument("--costs-of", metavar="RUN", help="model only, with the per-RVE DEM steps of this paper-size run "
+                    "folder (e.g. an adaptive one, runs/adaptivity-rough-3e-3): writes model_<its name>.csv")
     a = ap.parse_args(argv)
+    if a.costs_of:  # the measured transport and runs stand
+        a.skip_runs = a.skip_transport = True
     global OUT
     OUT = a.out
     if a.what[:1] == ["echo"]:
@@ -382,6 +390,9 @@ def main(argv=None):
     fem = lambda points: math.exp(icpt) * points ** slope  # noqa: E731
     print(f"orchestration per batch = {fit[0] * 1e3:.2f} ms + {fit[1] * 1e6:.1f} us x workers; FEM per iteration "
           f"{fem(512) * 1e3:.1f} ms at 512 Gauss points, {fem(8192) * 1e3:.1f} ms at 8192 (exponent {slope:.2f})")
+    if a.costs_of:
+        write(f"model_{os.path.basename(os.path.normpath(a.costs_of))}.csv", model(fit, fem, measured_costs(a.costs_of)))
+        return 0
     write("balance.csv", idle())
     write("model.csv", model(fit, fem))
     plot(fit, fem)

@@ -110,6 +110,11 @@ class Material:
     # 0 = every point runs its RVE
     surrogate_ratio: float = real(0.0, lo=0, hi=1.0)
     surrogate_refresh: ClassVar[float] = 1e-3  # fixed (REMOVED)
+    # points with the same history share one DEM run (multiscale.adaptive.Similarity,
+    # docs/adaptivity.md): the strain an inactive point's path may drift from its associate's before
+    # it runs its own DEM again (a copy of its associate's packing), and the scale of the grid that
+    # ties points; 0 = every point runs its own DEM
+    similarity: float = real(0.0, lo=0, hi=0.1)
     # seconds a worker may take to answer before it counts as hung (its RVEs are then restarted
     # from the last checkpoint); 0: automatic, 20 x the slowest answer so far and at least 120 s
     reply_timeout: float = real(0.0, lo=0)
@@ -406,6 +411,11 @@ def _cross_check(case):
         # a point that comes back to its RVE inside a step has no previous answer to keep
         raise CaseError("material.skip_strain_change and material.surrogate_ratio cannot both be on, got "
                         f"{m.skip_strain_change:g} and {m.surrogate_ratio:g}")
+    if m.similarity > 0 and m.surrogate_ratio > 0:
+        raise CaseError("material.similarity and material.surrogate_ratio cannot both be on, got "
+                        f"{m.similarity:g} and {m.surrogate_ratio:g}")
+    if m.similarity > 0 and m.type != "rve":
+        raise CaseError(f"material.similarity must be 0 unless material.type is 'rve', got {m.similarity:g}")
     if case.material.skip_strain_change > 0 and case.material.trial_mode != "continue":
         raise CaseError("material.skip_strain_change must be 0 unless material.trial_mode is 'continue' "
                         f"(a rollback trial has no previous answer to keep), got {case.material.skip_strain_change:g}")

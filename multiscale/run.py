@@ -83,7 +83,8 @@ def build_material(case, problem, n_points, strain_size=3, points=None):
     """The material from the case: linear elastic starts at the problem's initial stress (at the
     Gauss coordinates ``points``, (n, dim), where given: it may vary with depth); the RVE material
     loads its packings (already consolidated at that stress) on a group of workers, inside the
-    mixed-fidelity wrapper with material.surrogate_ratio > 0. strain_size: the model's
+    mixed-fidelity wrapper with material.surrogate_ratio > 0, or the similarity one with
+    material.similarity > 0. strain_size: the model's
     (model.strain_size), which the packings' dimension must give."""
     m = case.material
     initial = problem.initial_stress() if points is None else problem.initial_stress_at(points)
@@ -97,7 +98,7 @@ def build_material(case, problem, n_points, strain_size=3, points=None):
                         "RVE packings consolidated per stress level are not made yet")
     paths = packing_paths(m, n_points)
     from multiscale import mpi
-    from multiscale.adaptive import MixedFidelity
+    from multiscale.adaptive import MixedFidelity, Similarity
     from multiscale.rve import RveMaterial
     if m.workers > n_points:
         raise CaseError(f"material.workers (--workers) must be at most the number of RVEs ({n_points}), got {m.workers}")
@@ -127,6 +128,9 @@ def build_material(case, problem, n_points, strain_size=3, points=None):
     if local > cores:
         log.warning("%d RVE workers on this host's %d cores: they share them (material.workers, --workers)",
                     local, cores)
+    if m.similarity > 0:
+        origin = np.unique(paths, return_inverse=True)[1].reshape(-1)  # the packing file each point starts from
+        return Similarity(material, m.similarity, origin)
     return MixedFidelity(material, m.surrogate_ratio, m.surrogate_refresh) if m.surrogate_ratio > 0 else material
 
 

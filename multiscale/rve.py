@@ -189,6 +189,38 @@ def read_arrays(directory, m):
         m.initial_stress, m.step_dem_steps = z["initial_stress"], z["step_dem_steps"]
 
 
+def copy_packings(m, sources, targets):
+    """RVE targets[i] of RveMaterial m takes over a copy of RVE sources[i]'s committed packing
+    (a state transfer between workers, through the driver: no file system is shared), with its
+    committed stress and tangent and its initial ones (what the inertial rate and the initial
+    tangent read). Only between steps: the workers refuse it while a trial is pending."""
+    sources, targets = np.asarray(sources, dtype=np.int64), np.asarray(targets, dtype=np.int64)
+    if not sources.size:
+        return
+    if m._trial is not None:
+        raise RuntimeError("copy_packings with a trial pending (commit or roll back first)")
+    per_worker = [[] for _ in range(m.n_workers)]
+    for i in sources:
+        w, local = m.group.where(i)
+        per_worker[w].append(local)
+    reply = m.group.scatter("export", [({"items": items}, None) for items in per_worker])
+    blobs = {}
+    for w, (head, arrays) in enumerate(reply):
+        parts = np.split(arrays["packing"], np.cumsum(arrays["sizes"])[:-1]) if per_worker[w] else []
+        for local, blob in zip(per_worker[w], parts):
+            blobs[int(m.parts[w][local])] = blob
+    incoming = [([], []) for _ in range(m.n_workers)]
+    for i, j in zip(sources, targets):
+        w, local = m.group.where(j)
+        incoming[w][0].append(local)
+        incoming[w][1].append(blobs[int(i)])
+    m.group.scatter("import", [({"items": items}, {"packing": np.concatenate(b), "sizes": np.array([x.size for x in b])})
+                               if items else ({"items": []}, None) for items, b in incoming])
+    for name in ("stress", "tangent", "initial_stress", "initial_tangent"):
+        getattr(m, name)[targets] = getattr(m, name)[sources]
+    m.timing["transfers"] = m.timing.get("transfers", 0) + int(targets.size)
+
+
 class RveMaterial(Material):
     """n_points RVEs (one packing file for all, or one per point) on a group of workers."""
 
@@ -267,8 +299,8 @@ class RveMaterial(Material):
         self.diagnostics = {k: cat[k] for k in ("dem_steps", "unbalanced", "contacts")}
         add_trial_timing(self.timing, reply, wall)
         self._acc_steps += cat["dem_steps"]
-        if self.tangent_kind == "initial":
-            cat["tangent"] = self.initial_tangent
+        if self.tangent_kind == "initial":  # a copy: a wrapper writes into the answer
+            cat["tangent"] = self.initial_tangent.copy()
         return cat
 
     def accept(self, cat, de):

@@ -20,6 +20,7 @@ from yade_scripts.dem import O  # isort: skip
 
 import dataclasses
 import os
+import tempfile
 import time
 
 import numpy as np
@@ -53,7 +54,8 @@ class Stepping:
 
 
 class RveSet:
-    """The RVEs of one worker: load, trial, state, save."""
+    """The RVEs of one worker: load, trial, state, save, and export/replace (one RVE takes over
+    another's packing)."""
 
     def __init__(self, run_in_copy=None):
         self.scenes = []          # YADE scene index of each hosted RVE
@@ -196,6 +198,38 @@ class RveSet:
             O.save(tmp)
             os.replace(tmp, path)
         return len(items)
+
+
+    def export(self, items):
+        """The committed packings of RVEs ``items`` (local indices) as bytes each, for another RVE
+        to take over (a state transfer: multiscale.adaptive); the scenes go on untouched."""
+        blobs = []
+        with tempfile.TemporaryDirectory(prefix="rve-export-") as tmp:
+            path = os.path.join(tmp, "rve.yade.bin")
+            for j in items:
+                O.switchToScene(self.scenes[j])
+                O.save(path)
+                with open(path, "rb") as f:
+                    blobs.append(f.read())
+        return blobs
+
+    def replace(self, items, blobs):
+        """RVE j takes the packing of blob for each (j, blob) (bytes that export gave): read into
+        its own scene, as a checkpoint's packing is read."""
+        with tempfile.TemporaryDirectory(prefix="rve-import-") as tmp:
+            path = os.path.join(tmp, "rve.yade.bin")
+            for j, blob in zip(items, blobs):
+                with open(path, "wb") as f:
+                    f.write(blob)
+                O.switchToScene(self.scenes[j])
+                try:
+                    O.load(path)
+                    if dem.packing_dim() != self.dim[j]:
+                        raise ValueError(f"a {dem.packing_dim()}D packing for a {self.dim[j]}D RVE")
+                except Exception as exc:
+                    raise RequestError(f"import: RVE {j}: not a packing of this run ({type(exc).__name__}: {exc})") from None
+                self.solid[j] = dem.solid_area()
+        return len(blobs)
 
 
 def _probe(rve_set, rves, c, sign):

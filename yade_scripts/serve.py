@@ -10,6 +10,9 @@ Requests (op) and what they may hold; every reply carries op ("ok" or "error"), 
   commit   (the pending trial's child answers it) -> nothing
   state    -> arrays void_ratio, coordination, fabric, rotation, contacts
   save     items: [[local index, path], ...] -> saved
+  export   items: [local index, ...] -> arrays packing (uint8, the packings' bytes end to end),
+           sizes (bytes of each)
+  import   items: [local index, ...]; arrays packing, sizes (as export gave them) -> imported
   shutdown -> nothing; the worker exits
 A request that cannot be carried out gets a one-line error and the worker goes on; a frame that
 breaks the framing ends it (exit code 3).
@@ -121,6 +124,25 @@ def check_items(h, m):
     return items
 
 
+def check_locals(h, m, op):
+    items = h.get("items")
+    if not (isinstance(items, list) and all(isinstance(j, int) and not isinstance(j, bool) and 0 <= j < m
+                                            for j in items)):
+        raise RequestError(f"{op}: 'items' must be a list of local RVE indices in 0..{m - 1}")
+    return items
+
+
+def split_packings(items, arrays):
+    """The packings' bytes of an import request, one per item."""
+    blob, sizes = arrays.get("packing"), arrays.get("sizes")
+    if (blob is None or sizes is None or blob.dtype != np.uint8 or blob.ndim != 1 or sizes.shape != (len(items),)
+            or sizes.dtype.kind != "i" or np.any(sizes < 1) or int(sizes.sum()) != blob.size):
+        raise RequestError("import: arrays 'packing' (uint8) and 'sizes' (one positive count per item, "
+                           "summing to the packing's length) are required")
+    ends = np.cumsum(sizes)
+    return [blob[e - s:e].tobytes() for s, e in zip(sizes.tolist(), ends.tolist())]
+
+
 class Server:
     """Serves one driver connection with the RVEs of this worker."""
 
@@ -146,9 +168,24 @@ class Server:
         # this process holds the committed scenes (a pending trial lives in its child, which goes on)
         return {"saved": self.rves.save(check_items(h, len(self.rves)))}, {}
 
+    def export(self, h, arrays):
+        blobs = self.rves.export(check_locals(h, len(self.rves), "export"))
+        return {}, {"packing": np.frombuffer(b"".join(blobs), dtype=np.uint8),
+                    "sizes": np.array([len(b) for b in blobs], dtype=np.int64)}
+
+    def import_(self, h, arrays):
+        # only between steps: a pending trial's child holds scenes forked from the old packings
+        if self.trial.child is not None:
+            raise RequestError("import: a trial is pending (commit or discard it first)")
+        items = check_locals(h, len(self.rves), "import")
+        if not items:
+            return {"imported": 0}, {}
+        return {"imported": self.rves.replace(items, split_packings(items, arrays))}, {}
+
     def _answer(self, op, h, arrays):
         """The reply (head, arrays) to a request other than shutdown; a commit never returns here."""
-        handlers = {"load": self.load, "trial": self.run_trial, "state": self.state, "save": self.save}
+        handlers = {"load": self.load, "trial": self.run_trial, "state": self.state, "save": self.save,
+                    "export": self.export, "import": self.import_}
         if op == "commit":
             self.trial.commit(h.get("id"))
         if op not in handlers:

@@ -1,0 +1,139 @@
+"""Points with the same history share one DEM run (material.similarity): the grid, the state
+transfer between workers, and runs through the command line that are the same on one or two
+workers, resume bitwise and survive a killed worker, reactivate points and say which are active."""
+import os
+
+import h5py
+import numpy as np
+import pytest
+
+from conftest import in_fresh_process
+from multiscale import similarity
+from test_multiscale_yade import rows, run_cli, same_history
+
+CASE = """
+[problem]
+type = "biaxial"
+width = 0.05
+height = 0.1
+nx = 2
+ny = 4
+platens = "rough"
+confining_pressure = 1e5
+[loading]
+increment = 1e-3
+target = 0.006
+[material]
+type = "rve"
+packing = "{packing}"
+trial_mode = "continue"
+similarity = 2e-4
+workers = {workers}
+[output]
+fields_every = 0
+checkpoint_every = 3
+gauss_every = 1
+"""
+
+
+def test_groups_are_cells_of_one_origin_led_by_their_lowest_eligible_index():
+    feats = np.array([[0.0], [0.1], [0.45], [0.55], [0.2], [0.3]])
+    origin = np.array([0, 0, 0, 0, 1, 0])
+    eligible = np.array([True, True, True, True, True, False])
+    rep = similarity.groups(feats, origin, 0.5, eligible)
+    # 0, 1, 2 share the cell [0, 0.5) and origin 0; 3 is over the boundary; 4 is another
+    # origin; 5 is not eligible
+    assert rep.tolist() == [0, 0, 0, 3, 4, -1]
+    assert similarity.groups(feats, origin, 0.5, np.zeros(6, bool)).tolist() == [-1] * 6
+
+
+def test_stress_counts_in_strain_units_of_the_initial_pressure():
+    strain = np.zeros((2, 3))
+    stress = np.array([[-1e5, -1e5, 0.0], [-2e5, -2e5, 0.0]])
+    p0 = similarity.initial_pressure(stress)
+    f = similarity.features(strain, stress, p0)
+    np.testing.assert_allclose(f[:, 3:], -similarity.STRESS_SCALE * np.array([[1, 1, 0], [1, 1, 0]]))
+
+
+@in_fresh_process
+def test_a_copied_packing_answers_as_its_source(rve60):
+    """RVE 0's packing copied to RVEs 1 and 2 on the other worker: they carry its state and then
+    answer one strain alike, bit for bit (both read the same bytes)."""
+    from multiscale.rve import RveMaterial, copy_packings
+    with RveMaterial(rve60, 4, workers=2) as m:
+        de = np.tile([0.0, -1e-3, 0.0], (4, 1))
+        m.evaluate(de * np.array([[2.0], [1.0], [1.0], [1.0]]))  # RVE 0 strained twice as far
+        m.commit()
+        assert m.group.where(0)[0] != m.group.where(1)[0]
+        copy_packings(m, [0, 0], [1, 2])
+        np.testing.assert_array_equal(m.stress[1], m.stress[0])
+        stress, _ = m.evaluate(de)
+        np.testing.assert_array_equal(stress[1], stress[2])
+        assert not np.array_equal(stress[1], stress[3])  # RVE 3 has its own history
+        with pytest.raises(RuntimeError, match="pending"):
+            copy_packings(m, [0], [3])
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory, rve60):
+    d = tmp_path_factory.mktemp("similarity")
+    out = {}
+    for w in (1, 2):
+        case = d / f"w{w}.toml"
+        case.write_text(CASE.format(packing=rve60, workers=w))
+        r = run_cli(str(case), "--out", str(d / f"w{w}"))
+        assert r.returncode == 0, r.stderr
+        out[w] = (case, d / f"w{w}")
+    return out
+
+
+def test_one_or_two_workers_give_the_same_run(runs):
+    same_history(runs[1][1], runs[2][1])
+
+
+def test_points_are_tied_and_reactivated_and_the_output_says_which(runs):
+    _, out = runs[2]
+    with h5py.File(out / "gauss.h5") as f:
+        active = np.array([f[s]["active"][()] for s in sorted(f)])
+        steps = np.array([f[s]["dem_steps"][()] for s in sorted(f)])
+    assert active.shape == (6, 32) and 0 < active.mean() < 1
+    assert np.all(steps[active == 0] == 0) and np.all(steps[active == 1] > 0)
+    log = (out / "run.log").read_text()
+    assert "points active" in log and any(int(n) > 0 for n in __import__("re").findall(r"(\d+) reactivated", log))
+    # the platen stress still rises from the confinement, as a full run's does
+    stress = [-float(r["platen_stress"]) for r in rows(out / "platen.csv")]
+    assert stress[0] > 1.05e5 and stress[-1] > stress[0]
+
+
+def test_resume_is_bitwise_with_the_association(runs, tmp_path):
+    case, full = runs[2]
+    part = tmp_path / "part"
+    assert run_cli(str(case), "--out", str(part), "--set", "loading.target=0.003").returncode == 0
+    r = run_cli(str(case), "--resume", str(part))
+    assert r.returncode == 0, r.stderr
+    same_history(full, part)
+
+
+def test_a_killed_worker_costs_steps_and_the_run_is_bitwise_the_undisturbed_one(runs, tmp_path):
+    """A worker killed in step 4: the run goes back to the checkpoint of step 3 with its
+    association, and ends bitwise the undisturbed run."""
+    import re
+    import signal
+    import subprocess
+    import sys
+    from conftest import ROOT
+    from test_multiscale_yade import _wait_for_step
+    case, full = runs[2]
+    part = tmp_path / "part"
+    proc = subprocess.Popen([sys.executable, "-m", "multiscale", "run", str(case), "--out", str(part)], cwd=ROOT,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        _wait_for_step(proc, part, 4)
+        groups = [int(g) for g in re.findall(r"process groups ([\d ]+)", (part / "run.log").read_text())[-1].split()]
+        os.killpg(groups[1], signal.SIGKILL)
+        assert proc.wait(300) == 0, proc.stderr.read()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert "starting the RVE workers afresh and repeating the run from" in (part / "run.log").read_text()
+    same_history(full, part)
