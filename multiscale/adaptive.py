@@ -13,7 +13,9 @@ from a copy of its associate's committed packing (rve.copy_packings) and takes i
 committed stress and tangent. Ties and reactivations happen only between steps, after a commit,
 never inside one: the active set is fixed for every attempt and Newton iteration of a step. A
 reactivated point runs its own DEM for HOLD steps before it may be tied again (its stress is its
-associate's copy at first, and would tie it back at once). Everything is decided from committed
+associate's copy at first, and would tie it back at once). With material.rebalance, the active
+points are dealt across the workers after each step by their DEM steps in it, a packing moving
+where that takes the slowest worker's share down (rve.move_packings). Everything is decided from committed
 arrays in Gauss-point order, so the run is the same on any number of workers and resumes
 bitwise (the association is in the checkpoint).
 
@@ -35,6 +37,7 @@ from multiscale import rve as rve_material
 from multiscale import similarity
 from multiscale.material import Material, check_strain_increment
 from multiscale.tensors import largest_component, stress_ratio
+from multiscale.workers import fewest_moves
 
 log = logging.getLogger("multiscale")
 
@@ -159,7 +162,7 @@ class Similarity(RveWrapper):
         self.origin = np.asarray(origin, dtype=np.int64).copy()
         self.hold = np.zeros(n, dtype=np.int64)
         self.p0 = similarity.initial_pressure(rve.initial_stress)
-        self.changes = (0, 0)  # (reactivated, tied) at the last commit
+        self.changes = (0, 0, 0)  # (reactivated, tied, moved) at the last commit
         self._de = None
         self._tie()
         self.step_associate = self.associate.copy()  # the association the last committed step ran with
@@ -190,9 +193,21 @@ class Similarity(RveWrapper):
         self._de = None
         self.step_associate = self.associate.copy()
         back = self._reactivate()
-        self.changes = (back, self._tie())
-        log.info("similarity: %d of %d points active (%.1f %%), %d reactivated, %d tied", self.active.sum(),
-                 self.n_points, 100.0 * self.active.mean(), *self.changes)
+        self.changes = (back, self._tie(), self._balance())
+        log.info("similarity: %d of %d points active (%.1f %%), %d reactivated, %d tied, %d moved between workers",
+                 self.active.sum(), self.n_points, 100.0 * self.active.mean(), *self.changes)
+
+    def _balance(self):
+        """With material.rebalance: the active points dealt across the workers by their cost in
+        the step just done (a reactivated point's: its associate's), moving the fewest packings
+        that take the slowest worker's share 5 % down (workers.fewest_moves). By DEM steps, not
+        seconds: the moves, and so the run, are the same each time."""
+        if not self.rve.rebalance:
+            return 0
+        cost = self.rve.step_dem_steps[self.step_associate] * self.active
+        moves = fewest_moves(cost, self.rve.parts)
+        rve_material.move_packings(self.rve, moves)
+        return len(moves)
 
     def _reactivate(self):
         """Inactive points whose drift passed the tolerance take a copy of their associate's

@@ -122,7 +122,9 @@ class Material:
     # the workers anew by their DEM steps in the last step, when that makes the slowest worker's
     # share 5 % smaller: band RVEs cost many times the others. The numbers do not change. Off by
     # default: it paid on the paper-size run's costs, and cost 11 % of wall time on the reduced
-    # case with 4 RVEs per worker, whose costs move faster than checkpoints come (docs/scaling.md)
+    # case with 4 RVEs per worker, whose costs move faster than checkpoints come (docs/scaling.md).
+    # With material.similarity also after every step: the active points dealt by their DEM steps in
+    # it, the fewest packings moving between workers (bitwise for the same worker count, not across)
     rebalance: bool = flag(False)
     # heterogeneous RVE fields: packing holds "{seed}" and every Gauss point gets one of packing_seeds,
     # drawn by a generator seeded with assignment_seed; () = the one packing file everywhere

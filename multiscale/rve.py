@@ -173,8 +173,11 @@ def write_arrays(directory, m, extra):
     np.save(os.path.join(directory, "rve_stress.npy"), m.stress)
     np.save(os.path.join(directory, "rve_tangent.npy"), m.tangent)
     np.save(os.path.join(directory, "rve_initial_tangent.npy"), m.initial_tangent)
+    owner = np.empty(m.n_points, dtype=np.int64)  # the worker of each RVE (a moved one's new one)
+    for w, p in enumerate(m.parts):
+        owner[p] = w
     np.savez(os.path.join(directory, STATE_FILE), initial_stress=m.initial_stress, step_dem_steps=m.step_dem_steps,
-             **extra)
+             owner=owner, **extra)
 
 
 def read_arrays(directory, m):
@@ -187,6 +190,11 @@ def read_arrays(directory, m):
         m.initial_tangent = np.load(initial)
     with np.load(os.path.join(directory, STATE_FILE)) as z:
         m.initial_stress, m.step_dem_steps = z["initial_stress"], z["step_dem_steps"]
+        owner = z["owner"] if "owner" in z.files else None  # older checkpoints: the deal of now
+    # the deal the run had, where its workers are as many: moves from it (rebalance with
+    # similarity) then repeat the run's
+    if owner is not None and owner.max() < m.n_workers and m.rebalance:
+        m.group.set_parts([np.flatnonzero(owner == w) for w in range(m.n_workers)])
 
 
 def copy_packings(m, sources, targets):
@@ -219,6 +227,35 @@ def copy_packings(m, sources, targets):
     for name in ("stress", "tangent", "initial_stress", "initial_tangent"):
         getattr(m, name)[targets] = getattr(m, name)[sources]
     m.timing["transfers"] = m.timing.get("transfers", 0) + int(targets.size)
+
+
+def move_packings(m, moves):
+    """Move RVEs of RveMaterial m between its workers, [(Gauss point, from worker, to worker), ...]
+    (workers.fewest_moves), between steps: each goes through the driver as bytes, is read into a
+    new scene on its new worker and leaves the old one. Its state is read back from those bytes, as
+    a checkpoint's is: the run goes on bitwise the same for the same worker count and deal."""
+    if not moves:
+        return
+    t0 = time.perf_counter()
+    n = m.n_workers
+    leaving, arriving = [[] for _ in range(n)], [[] for _ in range(n)]
+    for i, a, b in moves:
+        leaving[a].append(int(i))
+        arriving[b].append(int(i))
+    reply = m.group.scatter("export", [({"items": [m.group.where(i)[1] for i in out]}, None) for out in leaving])
+    blobs = {}
+    for out, (_, arrays) in zip(leaving, reply):
+        if out:
+            blobs.update(zip(out, np.split(arrays["packing"], np.cumsum(arrays["sizes"])[:-1])))
+    m.group.scatter("adopt", [({}, {"packing": np.concatenate([blobs[i] for i in inn]),
+                                    "sizes": np.array([blobs[i].size for i in inn])}) if inn else ({}, None)
+                              for inn in arriving])
+    m.group.scatter("drop", [({"items": [m.group.where(i)[1] for i in out]}, None) for out in leaving])
+    gone = {i for out in leaving for i in out}
+    m.group.set_parts([np.array([i for i in p if int(i) not in gone] + inn, dtype=np.int64)
+                       for p, inn in zip(m.parts, arriving)])
+    m.timing["moves"] = m.timing.get("moves", 0) + len(moves)
+    m.timing["move_seconds"] = m.timing.get("move_seconds", 0.0) + time.perf_counter() - t0
 
 
 class RveMaterial(Material):

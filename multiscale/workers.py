@@ -67,6 +67,32 @@ def better_deal(cost, parts):
     return new if then < (1 - REBALANCE_GAIN) * now else None
 
 
+def fewest_moves(cost, parts):
+    """Items to move between parts, [(item, from part, to part), ...], that make the largest part's
+    cost REBALANCE_GAIN smaller, chosen greedily: each move takes from the dearest part to the
+    cheapest the item whose cost is nearest half their gap (ties to the lower index: the same costs
+    give the same moves). [] where no such moves exist."""
+    cost = np.asarray(cost, dtype=float)
+    load = np.array([cost[p].sum() for p in parts])
+    if len(parts) < 2 or load.max() <= 0:
+        return []
+    held = [set(int(i) for i in p) for p in parts]
+    moves, before = [], load.max()
+    while True:
+        hi, lo = int(np.argmax(load)), int(np.argmin(load))
+        gap = load[hi] - load[lo]
+        fits = sorted(i for i in held[hi] if 0 < cost[i] < gap)
+        if not fits:
+            break
+        i = min(fits, key=lambda i: abs(cost[i] - gap / 2))
+        held[hi].remove(i)
+        held[lo].add(i)
+        load[hi] -= cost[i]
+        load[lo] += cost[i]
+        moves.append((i, hi, lo))
+    return moves if load.max() < (1 - REBALANCE_GAIN) * before else []
+
+
 def group_alive(pgid):
     """True while a process of the group still runs (zombies do not count)."""
     for d in os.listdir("/proc"):

@@ -47,6 +47,21 @@ def test_groups_are_cells_of_one_origin_led_by_their_lowest_eligible_index():
     assert similarity.groups(feats, origin, 0.5, np.zeros(6, bool)).tolist() == [-1] * 6
 
 
+def test_fewest_moves_take_the_dearest_share_down_and_move_little():
+    from multiscale.workers import REBALANCE_GAIN, fewest_moves
+    cost = np.array([5.0, 0.0, 4.0, 0.0, 3.0, 0.0, 1.0, 0.0])
+    parts = [np.array([0, 2, 4, 6]), np.array([1, 3, 5, 7])]  # 13 against 0
+    moves = fewest_moves(cost, parts)
+    after = [set(p.tolist()) for p in parts]
+    for i, a, b in moves:
+        after[a].remove(i)
+        after[b].add(i)
+    loads = [cost[list(p)].sum() for p in after]
+    assert max(loads) < (1 - REBALANCE_GAIN) * 13 and len(moves) <= 2 and all(after)
+    assert fewest_moves(np.ones(8), parts) == []  # balanced already
+    assert fewest_moves(cost, parts) == moves  # the same costs, the same moves
+
+
 def test_stress_counts_in_strain_units_of_the_initial_pressure():
     strain = np.zeros((2, 3))
     stress = np.array([[-1e5, -1e5, 0.0], [-2e5, -2e5, 0.0]])
@@ -136,4 +151,18 @@ def test_a_killed_worker_costs_steps_and_the_run_is_bitwise_the_undisturbed_one(
         if proc.poll() is None:
             proc.kill()
     assert "starting the RVE workers afresh and repeating the run from" in (part / "run.log").read_text()
+    same_history(full, part)
+
+
+def test_active_points_dealt_by_cost_each_step_move_packings_and_resume_bitwise(tmp_path, rve60):
+    case = tmp_path / "balanced.toml"
+    case.write_text(CASE.format(packing=rve60, workers=2).replace("[output]", "rebalance = true\n[output]"))
+    full, part = tmp_path / "full", tmp_path / "part"
+    assert run_cli(str(case), "--out", str(full)).returncode == 0
+    import re
+    moved = [int(n) for n in re.findall(r"(\d+) moved between workers", (full / "run.log").read_text())]
+    assert sum(moved) > 0
+    assert run_cli(str(case), "--out", str(part), "--set", "loading.target=0.003").returncode == 0
+    r = run_cli(str(case), "--resume", str(part))
+    assert r.returncode == 0, r.stderr
     same_history(full, part)

@@ -232,6 +232,27 @@ class RveSet:
         return len(blobs)
 
 
+    def adopt(self, blobs):
+        """New RVEs at the end of this set, one per blob (bytes that export gave on another
+        worker): a packing moving here."""
+        start = len(self.scenes)
+        self.scenes += [O.addScene() for _ in blobs]
+        self.solid += [0.0] * len(blobs)
+        self.dim = np.concatenate([self.dim, np.full(len(blobs), self.dim[0] if len(self.dim) else 0)])
+        self.replace(range(start, len(self.scenes)), blobs)
+        return len(blobs)
+
+    def drop(self, items):
+        """Let RVEs ``items`` (local indices) go (they moved to another worker): their scenes are
+        emptied, and the RVEs after them move up."""
+        for j in sorted(set(items), reverse=True):
+            O.switchToScene(self.scenes[j])
+            O.resetThisScene()
+            del self.scenes[j], self.solid[j]
+        self.dim = np.delete(self.dim, sorted(set(items)))
+        return len(items)
+
+
 def _probe(rve_set, rves, c, sign):
     """The stresses of the given RVEs after a probe along Mandel component c (None: no probe),
     signed by ``sign``: the body of one probe run, in a copy of the trial state."""

@@ -13,6 +13,8 @@ Requests (op) and what they may hold; every reply carries op ("ok" or "error"), 
   export   items: [local index, ...] -> arrays packing (uint8, the packings' bytes end to end),
            sizes (bytes of each)
   import   items: [local index, ...]; arrays packing, sizes (as export gave them) -> imported
+  adopt    arrays packing, sizes: new RVEs at the end (packings moving here) -> adopted
+  drop     items: [local index, ...]: RVEs that moved away; those after move up -> dropped
   shutdown -> nothing; the worker exits
 A request that cannot be carried out gets a one-line error and the worker goes on; a frame that
 breaks the framing ends it (exit code 3).
@@ -137,7 +139,7 @@ def split_packings(items, arrays):
     blob, sizes = arrays.get("packing"), arrays.get("sizes")
     if (blob is None or sizes is None or blob.dtype != np.uint8 or blob.ndim != 1 or sizes.shape != (len(items),)
             or sizes.dtype.kind != "i" or np.any(sizes < 1) or int(sizes.sum()) != blob.size):
-        raise RequestError("import: arrays 'packing' (uint8) and 'sizes' (one positive count per item, "
+        raise RequestError("arrays 'packing' (uint8) and 'sizes' (one positive count per RVE, "
                            "summing to the packing's length) are required")
     ends = np.cumsum(sizes)
     return [blob[e - s:e].tobytes() for s, e in zip(sizes.tolist(), ends.tolist())]
@@ -174,18 +176,36 @@ class Server:
                     "sizes": np.array([len(b) for b in blobs], dtype=np.int64)}
 
     def import_(self, h, arrays):
-        # only between steps: a pending trial's child holds scenes forked from the old packings
-        if self.trial.child is not None:
-            raise RequestError("import: a trial is pending (commit or discard it first)")
+        self._between_steps("import")
         items = check_locals(h, len(self.rves), "import")
         if not items:
             return {"imported": 0}, {}
         return {"imported": self.rves.replace(items, split_packings(items, arrays))}, {}
 
+    def adopt(self, h, arrays):
+        self._between_steps("adopt")
+        sizes = arrays.get("sizes")
+        n = 0 if sizes is None else len(sizes)
+        if not n:
+            return {"adopted": 0}, {}
+        return {"adopted": self.rves.adopt(split_packings([None] * n, arrays))}, {}
+
+    def drop(self, h, arrays):
+        self._between_steps("drop")
+        items = check_locals(h, len(self.rves), "drop")
+        if len(set(items)) == len(self.rves):
+            raise RequestError("drop: a worker keeps at least one RVE")
+        return {"dropped": self.rves.drop(items)}, {}
+
+    def _between_steps(self, op):
+        # a pending trial's child holds scenes forked from the RVEs as they were
+        if self.trial.child is not None:
+            raise RequestError(f"{op}: a trial is pending (commit or discard it first)")
+
     def _answer(self, op, h, arrays):
         """The reply (head, arrays) to a request other than shutdown; a commit never returns here."""
         handlers = {"load": self.load, "trial": self.run_trial, "state": self.state, "save": self.save,
-                    "export": self.export, "import": self.import_}
+                    "export": self.export, "import": self.import_, "adopt": self.adopt, "drop": self.drop}
         if op == "commit":
             self.trial.commit(h.get("id"))
         if op not in handlers:
