@@ -25,21 +25,32 @@ from multiscale import analysis, report
 TOLERANCES = ("1e-3", "3e-3", "1e-2")
 OUT = os.path.join("docs", "adaptivity")
 COLUMNS = ["case", "tolerance", "files", "steps", "wall_s", "dem_steps_total", "dem_passes_per_step",
-           "dem_work_ratio", "active_share_mean", "active_share_last", "transfers", "newton_iterations_mean",
+           "dem_work_ratio", "active_share_mean", "active_share_last", "transfers", "moves", "newton_iterations_mean",
            "carried_steps", "l2", "peak", "stress_at_10pc", "spread_l2", "l2_over_spread", "bands",
            "inclinations_deg"]
 
 
-def run_dir(case, tol):
-    return os.path.join("runs", f"adaptivity-{case}-{tol}")
+# the reduced cases: the paper cases' settings on 2 x 4 elements of 100-disk RVEs (32 points) to 3 %,
+# each against its own tolerance-0 run and twin (k + 1 %): a denser sweep at a small cost
+REDUCED = ["problem.nx=2", "problem.ny=4", "material.packing=rve/rve_100.yade.bin", "loading.target=0.03",
+           "output.fields_every=0", "output.checkpoint_every=10"]
+REDUCED_TOLERANCES = ("0", "twin", "3e-4", "1e-3", "3e-3", "1e-2")
 
 
-def run_or_resume(case, tol):
-    out = run_dir(case, tol)
+def run_dir(case, tol, reduced=False):
+    return os.path.join("runs", f"adaptivity-{'reduced-' if reduced else ''}{case}-{tol}")
+
+
+def run_or_resume(case, tol, reduced=False):
+    """Run (or continue) a case at a tolerance ("twin": 0 with k + 1 %); keep its small files."""
+    out = run_dir(case, tol, reduced)
     cmd = [sys.executable, "-m", "multiscale", "run", f"cases/biaxial_{case}.toml", "--workers", "2"]
     cmd += ["--resume", out] if os.path.isfile(os.path.join(ROOT, out, "case.toml")) else ["--out", out]
-    subprocess.run(cmd + ["--set", f"material.similarity={tol}"], cwd=ROOT, check=True)
-    report.keep_run_files(os.path.join(ROOT, out), os.path.join(ROOT, OUT, f"{case}-{tol}"))
+    sets = REDUCED if reduced else []
+    sets += ["material.dem_steps_per_strain=5.05e4"] if tol == "twin" else [f"material.similarity={tol}"]
+    subprocess.run(cmd + [x for o in sets for x in ("--set", o)], cwd=ROOT, check=True)
+    name = f"{'reduced-' if reduced else ''}{case}-{tol}"
+    report.keep_run_files(os.path.join(ROOT, out), os.path.join(ROOT, OUT, name))
 
 
 def active_share(folder):
@@ -96,39 +107,64 @@ def spread(case):
     raise KeyError(f"no spread row for {case} in docs/paper/reference.csv")
 
 
-def compare(case, tol):
-    """One row of runs.csv: a run against the make paper run (tolerance 0), or None if not finished."""
-    files = os.path.join(OUT, f"{case}-{tol}")
-    here = os.path.join(ROOT, run_dir(case, tol))
-    folder = here if report.finished_runs(((tol, here),)) else os.path.join(ROOT, files)
-    base = os.path.join(ROOT, "docs", "paper", case)
-    if not report.finished_runs(((tol, folder),)):
-        return None
+def finished(case, tol, reduced=False):
+    """The folder of a finished run: its run folder where it is here, else its committed files; None."""
+    name = f"{'reduced-' if reduced else ''}{case}-{tol}"
+    here = os.path.join(ROOT, run_dir(case, tol, reduced))
+    folder = here if report.finished_runs(((name, here),)) else os.path.join(ROOT, OUT, name)
+    return folder if report.finished_runs(((name, folder),)) else None
+
+
+def distances(folder, base, files):
+    """A run against a base run (tolerance 0): cost, active share, and the curve's distances."""
     n = gauss_points(folder)
     rec, ref_rec = report.run_record(folder, n), report.run_record(base, n)
     curve, ref = analysis.load_curve(folder), analysis.load_curve(base)
     err = analysis.curve_errors(ref, curve)
-    s10 = float(np.interp(0.1, *curve)) / float(np.interp(0.1, *ref)) - 1
-    share = active_share(folder) if os.path.isfile(os.path.join(folder, "gauss.h5")) else None
-    if share is not None:
-        write_rows(os.path.join(OUT, f"{case}-{tol}", "active_share.csv"),
-                   [{"step": i + 1, "active_share": round(float(s), 4)} for i, s in enumerate(share)])
+    end = min(curve[0][-1], ref[0][-1])
+    s_end = float(np.interp(end, *curve)) / float(np.interp(end, *ref)) - 1
+    if os.path.isfile(os.path.join(folder, "gauss.h5")):
+        write_rows(os.path.join(files, "active_share.csv"), [{"step": i + 1, "active_share": round(float(x), 4)}
+                                                             for i, x in enumerate(active_share(folder))])
     with open(os.path.join(ROOT, files, "active_share.csv")) as f:
         share = np.array([float(r["active_share"]) for r in csv.DictReader(f)])
     with open(os.path.join(folder, "run_summary.json")) as f:
-        transfers = sum(s.get("timing", {}).get("transfers", 0) for s in json.load(f)["segments"])
-    bands = bands_of(folder, os.path.join(ROOT, files, "bands.json"))
-    ref_bands = json.load(open(os.path.join(base, "bands.json")))["inclinations_deg"]
-    sp = spread(case)
-    return {"case": case, "tolerance": tol, "files": files, "steps": len(curve[0]), "wall_s": round(rec["wall_time_s"]),
+        segments = json.load(f)["segments"]
+    return {"files": files, "steps": len(curve[0]), "wall_s": round(rec["wall_time_s"]),
             "dem_steps_total": int(rec["dem_steps_total"]), "dem_passes_per_step": round(rec["dem_passes_per_step"], 3),
             "dem_work_ratio": round(rec["dem_steps_total"] / ref_rec["dem_steps_total"], 4),
             "active_share_mean": round(float(share.mean()), 4), "active_share_last": round(float(share[-1]), 4),
-            "transfers": transfers, "newton_iterations_mean": round(rec["newton_iterations_mean"], 2),
-            "carried_steps": rec["carried_steps"], "l2": round(err["l2"], 4), "peak": round(err["peak"], 4),
-            "stress_at_10pc": round(s10, 4), "spread_l2": sp, "l2_over_spread": round(err["l2"] / sp, 2),
-            "bands": f"{len(bands)} vs {len(ref_bands)}",
-            "inclinations_deg": " vs ".join(" ".join(f"{x:.0f}" for x in v) for v in (bands, ref_bands))}
+            "transfers": sum(seg.get("transfers", 0) for seg in segments),
+            "moves": sum(seg.get("moves", 0) for seg in segments),
+            "newton_iterations_mean": round(rec["newton_iterations_mean"], 2), "carried_steps": rec["carried_steps"],
+            "l2": round(err["l2"], 4), "peak": round(err["peak"], 4), "stress_at_end": round(s_end, 4)}
+
+
+def compare(case, tol):
+    """One row of runs.csv: a paper-size run against the make paper run (tolerance 0), or None."""
+    folder, files = finished(case, tol), os.path.join(OUT, f"{case}-{tol}")
+    if folder is None:
+        return None
+    base = os.path.join(ROOT, "docs", "paper", case)
+    row = {"case": case, "tolerance": tol, **distances(folder, base, files)}
+    row["stress_at_10pc"] = row.pop("stress_at_end")
+    bands = bands_of(folder, os.path.join(ROOT, files, "bands.json"))
+    ref_bands = json.load(open(os.path.join(base, "bands.json")))["inclinations_deg"]
+    sp = spread(case)
+    row.update(spread_l2=sp, l2_over_spread=round(row["l2"] / sp, 2), bands=f"{len(bands)} vs {len(ref_bands)}",
+               inclinations_deg=" vs ".join(" ".join(f"{x:.0f}" for x in v) for v in (bands, ref_bands)))
+    return row
+
+
+def compare_reduced(case):
+    """The reduced case's rows (reduced.csv): each tolerance and the twin against tolerance 0."""
+    base = finished(case, "0", True)
+    rows = [{"case": case, "tolerance": t, **distances(f, base, os.path.join(OUT, f"reduced-{case}-{t}"))}
+            for t in REDUCED_TOLERANCES[1:] for f in [finished(case, t, True)] if f is not None and base]
+    twin = [r for r in rows if r["tolerance"] == "twin"]
+    for r in rows:
+        r["l2_over_spread"] = round(r["l2"] / twin[0]["l2"], 2) if twin else ""
+    return rows
 
 
 def chart(rows):
@@ -158,10 +194,18 @@ def main(argv=None):
                     f"(default: both cases at {', '.join(TOLERANCES)})")
     ap.add_argument("--compare-only", action="store_true", help="run nothing: compare the runs there are")
     ap.add_argument("--cost", action="store_true", help="run nothing: time the grid at 512, 8192, 100000 points")
+    ap.add_argument("--reduced", action="store_true", help="the reduced cases (2 x 4 elements, 100-disk RVEs, to 3 %%) "
+                    f"at {', '.join(REDUCED_TOLERANCES)}: docs/adaptivity/reduced.csv")
     a = ap.parse_args(argv)
     os.makedirs(os.path.join(ROOT, OUT), exist_ok=True)
     if a.cost:
         write_rows(os.path.join(OUT, "similarity_cost.csv"), similarity_cost() + similarity_cost(strain_size=6))
+        return
+    if a.reduced:
+        for case in () if a.compare_only else ("rough", "smooth"):
+            for tol in REDUCED_TOLERANCES:
+                run_or_resume(case, tol, reduced=True)
+        write_rows(os.path.join(OUT, "reduced.csv"), compare_reduced("smooth") + compare_reduced("rough"))
         return
     specs = [s.split(":") for s in a.run] if a.run else [(c, t) for t in TOLERANCES for c in ("smooth", "rough")]
     for case, tol in () if a.compare_only else specs:

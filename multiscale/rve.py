@@ -149,7 +149,7 @@ def new_timing():
     timing = dict.fromkeys(("dem_seconds", "trial_seconds", "discard_seconds", "fork_seconds",
                             "wall_seconds", "commit_seconds"), 0.0)
     timing.update(trials=0, commits=0, skipped=0, trial_seconds_max=0.0, rebalances=0, respawns=0,
-                  respawn_seconds=0.0)
+                  respawn_seconds=0.0, transfers=0, moves=0, move_seconds=0.0)
     return timing
 
 
@@ -226,7 +226,7 @@ def copy_packings(m, sources, targets):
                                if items else ({"items": []}, None) for items, b in incoming])
     for name in ("stress", "tangent", "initial_stress", "initial_tangent"):
         getattr(m, name)[targets] = getattr(m, name)[sources]
-    m.timing["transfers"] = m.timing.get("transfers", 0) + int(targets.size)
+    m.timing["transfers"] += int(targets.size)
 
 
 def move_packings(m, moves):
@@ -254,8 +254,8 @@ def move_packings(m, moves):
     gone = {i for out in leaving for i in out}
     m.group.set_parts([np.array([i for i in p if int(i) not in gone] + inn, dtype=np.int64)
                        for p, inn in zip(m.parts, arriving)])
-    m.timing["moves"] = m.timing.get("moves", 0) + len(moves)
-    m.timing["move_seconds"] = m.timing.get("move_seconds", 0.0) + time.perf_counter() - t0
+    m.timing["moves"] += len(moves)
+    m.timing["move_seconds"] += time.perf_counter() - t0
 
 
 class RveMaterial(Material):
