@@ -7,7 +7,7 @@ material.similarity = tol; their small files go to docs/adaptivity/<case>-<tol>/
 docs/paper/<case> (the make paper run: tolerance 0) as bench.paper_reference compares its pairs:
 relative L2 over the curve, peak, stress at 10 %, bands; beside the chaotic spread (the twin against
 the make paper run, docs/paper/reference.csv). Writes docs/adaptivity/runs.csv (a row a run),
-docs/adaptivity/active_share.csv (the share of active points per step) and the chart
+docs/adaptivity/<run>/active_share.csv (the share of active points per step) and the chart
 docs/adaptivity/chart.png.
 """
 import argparse
@@ -22,7 +22,7 @@ import numpy as np
 from bench.common import ROOT, band_input, gauss_points, write_rows
 from multiscale import analysis, report
 
-TOLERANCES = ("1e-3", "3e-3", "1e-2")
+TOLERANCES = ("3e-4", "1e-3", "3e-3", "1e-2")
 OUT = os.path.join("docs", "adaptivity")
 COLUMNS = ["case", "tolerance", "files", "steps", "wall_s", "dem_steps_total", "dem_passes_per_step",
            "dem_work_ratio", "active_share_mean", "active_share_last", "transfers", "moves", "newton_iterations_mean",
@@ -35,6 +35,10 @@ COLUMNS = ["case", "tolerance", "files", "steps", "wall_s", "dem_steps_total", "
 REDUCED = ["problem.nx=2", "problem.ny=4", "material.packing=rve/rve_100.yade.bin", "loading.target=0.03",
            "output.fields_every=0", "output.checkpoint_every=10"]
 REDUCED_TOLERANCES = ("0", "twin", "3e-4", "1e-3", "3e-3", "1e-2")
+# the twin: k = 5.2e4 against the case files' 5e4, one more DEM step per load step (52 against 51), a
+# change with no physical meaning; the paper's twins (+1 %, docs/paper.md) take the same 51 steps on
+# the reduced smooth case, whose points all see one pressure, and repeat it bit for bit
+TWIN_K = 5.2e4
 
 
 def run_dir(case, tol, reduced=False):
@@ -42,22 +46,15 @@ def run_dir(case, tol, reduced=False):
 
 
 def run_or_resume(case, tol, reduced=False):
-    """Run (or continue) a case at a tolerance ("twin": 0 with k + 1 %); keep its small files."""
+    """Run (or continue) a case at a tolerance ("twin": 0 with TWIN_K, reduced only); keep its small files."""
     out = run_dir(case, tol, reduced)
     cmd = [sys.executable, "-m", "multiscale", "run", f"cases/biaxial_{case}.toml", "--workers", "2"]
     cmd += ["--resume", out] if os.path.isfile(os.path.join(ROOT, out, "case.toml")) else ["--out", out]
-    sets = REDUCED if reduced else []
-    sets += ["material.dem_steps_per_strain=5.05e4"] if tol == "twin" else [f"material.similarity={tol}"]
+    sets = list(REDUCED) if reduced else []
+    sets += [f"material.dem_steps_per_strain={TWIN_K}"] if tol == "twin" else [f"material.similarity={tol}"]
     subprocess.run(cmd + [x for o in sets for x in ("--set", o)], cwd=ROOT, check=True)
     name = f"{'reduced-' if reduced else ''}{case}-{tol}"
     report.keep_run_files(os.path.join(ROOT, out), os.path.join(ROOT, OUT, name))
-
-
-def active_share(folder):
-    """The share of active points in each step, from a run's gauss.h5."""
-    import h5py
-    with h5py.File(os.path.join(folder, "gauss.h5")) as f:
-        return np.array([f[s]["active"][()].mean() if "active" in f[s] else 1.0 for s in sorted(f)])
 
 
 def bands_of(folder, cache):
@@ -125,7 +122,7 @@ def distances(folder, base, files):
     s_end = float(np.interp(end, *curve)) / float(np.interp(end, *ref)) - 1
     if os.path.isfile(os.path.join(folder, "gauss.h5")):
         write_rows(os.path.join(files, "active_share.csv"), [{"step": i + 1, "active_share": round(float(x), 4)}
-                                                             for i, x in enumerate(active_share(folder))])
+                                                             for i, x in enumerate(analysis.active_share(folder))])
     with open(os.path.join(ROOT, files, "active_share.csv")) as f:
         share = np.array([float(r["active_share"]) for r in csv.DictReader(f)])
     with open(os.path.join(folder, "run_summary.json")) as f:
@@ -163,27 +160,37 @@ def compare_reduced(case):
             for t in REDUCED_TOLERANCES[1:] for f in [finished(case, t, True)] if f is not None and base]
     twin = [r for r in rows if r["tolerance"] == "twin"]
     for r in rows:
-        r["l2_over_spread"] = round(r["l2"] / twin[0]["l2"], 2) if twin else ""
+        r["l2_over_spread"] = round(r["l2"] / twin[0]["l2"], 2) if twin and twin[0]["l2"] > 0 else ""
     return rows
 
 
-def chart(rows):
+def chart():
+    """DEM work against the distance over the spread, from runs.csv and reduced.csv (those there are)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, ax = plt.subplots(figsize=(6, 4))
-    for case, mark in (("smooth", "o"), ("rough", "s")):
-        rs = [r for r in rows if r["case"] == case]
-        sp = spread(case)
-        ax.plot([1.0] + [r["dem_work_ratio"] for r in rs], [0.0] + [r["l2"] / sp for r in rs], mark, label=case)
-        for r in rs:
-            ax.annotate(r["tolerance"], (r["dem_work_ratio"], r["l2"] / sp), fontsize=8)
+    fig, ax = plt.subplots(figsize=(6.5, 4.2))
+    for name, fill in (("reduced.csv", "none"), ("runs.csv", None)):
+        path = os.path.join(ROOT, OUT, name)
+        if not os.path.isfile(path):
+            continue
+        with open(path, newline="") as f:
+            rows = [r for r in csv.DictReader(f) if r["tolerance"] != "twin" and r["l2_over_spread"]]
+        for case, mark in (("smooth", "o"), ("rough", "s")):
+            rs = [r for r in rows if r["case"] == case]
+            x, y = [float(r["dem_work_ratio"]) for r in rs], [float(r["l2_over_spread"]) for r in rs]
+            size = "2 x 4, 100 disks" if name == "reduced.csv" else "paper size"
+            ax.scatter(x, y, marker=mark, facecolors=fill, edgecolors="C0" if case == "smooth" else "C1",
+                       color=None if fill else ("C0" if case == "smooth" else "C1"), label=f"{case}, {size}")
+            for r, xi, yi in zip(rs, x, y):
+                ax.annotate(r["tolerance"], (xi, yi), fontsize=7, xytext=(3, 3), textcoords="offset points")
     ax.axhline(1.5, color="grey", ls="--", lw=0.8)
-    ax.text(0.02, 1.55, "1.5 x the chaotic spread", fontsize=8, transform=ax.get_yaxis_transform())
+    ax.text(0.5, 1.6, "1.5 x the chaotic spread", fontsize=8, transform=ax.get_yaxis_transform())
     ax.set_xscale("log")
-    ax.set_xlabel("DEM steps / the make paper run's (tolerance 0 at 1)")
-    ax.set_ylabel("L2 from the make paper run / chaotic spread")
-    ax.legend()
+    ax.set_yscale("log")
+    ax.set_xlabel("DEM steps / the same case's at tolerance 0")
+    ax.set_ylabel("L2 from tolerance 0 / the chaotic spread")
+    ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(os.path.join(ROOT, OUT, "chart.png"), dpi=120)
 
@@ -206,6 +213,7 @@ def main(argv=None):
             for tol in REDUCED_TOLERANCES:
                 run_or_resume(case, tol, reduced=True)
         write_rows(os.path.join(OUT, "reduced.csv"), compare_reduced("smooth") + compare_reduced("rough"))
+        chart()
         return
     specs = [s.split(":") for s in a.run] if a.run else [(c, t) for t in TOLERANCES for c in ("smooth", "rough")]
     for case, tol in () if a.compare_only else specs:
@@ -213,7 +221,7 @@ def main(argv=None):
     rows = [r for c in ("smooth", "rough") for t in sorted({t for _, t in specs} | set(TOLERANCES), key=float)
             for r in [compare(c, t)] if r is not None]
     write_rows(os.path.join(OUT, "runs.csv"), rows, COLUMNS)
-    chart(rows)
+    chart()
 
 
 if __name__ == "__main__":

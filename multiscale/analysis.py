@@ -196,3 +196,11 @@ def gauss_series(run_dir, key):
     """One Gauss-point field over every saved step, (steps, n, ...)."""
     with h5py.File(os.path.join(run_dir, "gauss.h5"), "r") as f:
         return np.array([f[k][key][()] for k in sorted(f) if k.startswith("step_")])
+
+
+def active_share(run_dir):
+    """The share of Gauss points that ran their own DEM in each saved step (material.similarity;
+    1 where the run has no "active" field: every point ran its own)."""
+    with h5py.File(os.path.join(run_dir, "gauss.h5"), "r") as f:
+        steps = [f[k] for k in sorted(f) if k.startswith("step_")]
+        return np.array([g["active"][()].mean() if "active" in g else 1.0 for g in steps])

@@ -111,6 +111,8 @@ def case_summary(run_dir):
         "final_stress": float(s[-1]), **run_record(run_dir, len(g["shear_strain"])),
         "bands": [dict(b, inclination_deg=analysis.inclination_from_horizontal(b["angle_deg"])) for b in bands],
         "shear_strain_max": float(g["shear_strain"].max()), "gauss": g,
+        "similarity": cases.load(os.path.join(run_dir, "case.toml")).material.similarity,
+        "active_share_mean": float(analysis.active_share(run_dir).mean()),
     }
 
 
