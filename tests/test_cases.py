@@ -58,8 +58,8 @@ BASE = PROBLEM + MATERIAL  # the least a case names
     ("", "problem.type is required"),
     ("[problem]\nnx = 4\n" + MATERIAL, "problem.type is required"),
     (PROBLEM, "material.type is required"),
-    ('[problem]\ntype = "triaxial"\n' + MATERIAL,
-     f"problem.type must be one of {', '.join(map(repr, problems.names()))}, got 'triaxial'"),
+    ('[problem]\ntype = "torsion"\n' + MATERIAL,
+     f"problem.type must be one of {', '.join(map(repr, problems.names()))}, got 'torsion'"),
     ("[problem]\ntype = 3\n" + MATERIAL, "problem.type must be one of"),
     ("[problem]\ntype = [\"biaxial\"]\n" + MATERIAL, "problem.type must be one of"),
     (PROBLEM + "surcharge = 1e5\n" + MATERIAL, "unknown key problem.surcharge"),  # a footing key

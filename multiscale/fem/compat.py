@@ -81,6 +81,20 @@ def reference_vertices(cell_name):
     return basix.geometry(getattr(basix.CellType, cell_name))
 
 
+def geometry_degree(msh):
+    """The degree of the mesh's coordinate element (1: straight-sided cells)."""
+    return int(msh.geometry.cmap.degree)
+
+
+def reference_nodes(cell_name, degree):
+    """The geometry nodes of the reference cell in the geometry dofmap's order: the vertices for
+    degree 1, else the equispaced Lagrange points of the degree (gmsh's higher-order nodes)."""
+    if degree == 1:
+        return reference_vertices(cell_name)
+    return basix.create_element(basix.ElementFamily.P, getattr(basix.CellType, cell_name), degree,
+                                basix.LagrangeVariant.equispaced).points
+
+
 def eval_expression(expr, msh, cells):
     """Expression values as (n_cells * n_points, value_size), cell-major, point-minor."""
     vals = expr.eval(cells) if LEGACY else expr.eval(msh, cells)

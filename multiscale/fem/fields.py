@@ -1,6 +1,8 @@
-"""ParaView output: XDMF/HDF5 time series of the displacement and of cell fields."""
+"""ParaView output: XDMF/HDF5 time series of the displacement and of cell fields; the L2 error
+of a displacement against a closed form."""
 import dolfinx.io
 import numpy as np
+import ufl
 from dolfinx import fem
 
 from multiscale.fem import compat
@@ -23,7 +25,8 @@ class FieldWriter:
     def __init__(self, model, path, append=False):
         self.model, self.path = model, str(path)
         msh = model.mesh
-        self.U = compat.lagrange_space(msh, 1, shape=(model.dim,))
+        # the geometry's own degree: CG1 on straight-sided cells, CG2 on 10-node tetrahedra
+        self.U = compat.lagrange_space(msh, compat.geometry_degree(msh), shape=(model.dim,))
         self.W = compat.lagrange_space(msh, 0, family="DG")
         self._cg1 = compat.dofmap_array(self.U.dofmap)  # same local vertex order as the geometry dofmap
         self.u = fem.Function(self.U, name="displacement")
@@ -58,3 +61,16 @@ class FieldWriter:
     def files(self):
         """The XDMF file and its HDF5 data, closed between writes."""
         return self.path, xdmf_data(self.path)
+
+
+def l2_error(u, exact, degree=4):
+    """(||u - exact||, ||exact||) in L2 over the mesh in its current geometry: exact(x (3, n)) ->
+    (dim, n) values, interpolated into vector Lagrange of ``degree`` (its own error far below a
+    quadratic element's) and integrated at a rule of twice that degree."""
+    msh = u.function_space.mesh
+    ue = fem.Function(compat.lagrange_space(msh, degree, shape=(msh.topology.dim,)))
+    ue.interpolate(exact)
+    dx = ufl.Measure("dx", domain=msh, metadata=compat.dx_metadata(2 * degree))
+    err = fem.assemble_scalar(fem.form(ufl.inner(u - ue, u - ue) * dx))
+    ref = fem.assemble_scalar(fem.form(ufl.inner(ue, ue) * dx))
+    return float(np.sqrt(err)), float(np.sqrt(ref))

@@ -19,6 +19,10 @@ CELL_TYPES = {"quadrilateral": "8-node serendipity, 2x2 Gauss points",
 # cell type -> (family, degree) of the displacement space
 ELEMENTS = {"quadrilateral": ("serendipity", 2), "triangle": ("Lagrange", 2),
             "hexahedron": ("serendipity", 2), "tetrahedron": ("Lagrange", 2)}
+# cell type -> the degrees of the geometry (coordinate element) the FEM takes: straight-sided
+# cells, and curved 10-node tetrahedra (gmsh's second-order nodes on a curved surface: Lame's
+# sphere converges at the rate of the quadratic displacement, not the faceted boundary's)
+GEOMETRY_DEGREES = {"quadrilateral": (1,), "triangle": (1,), "hexahedron": (1,), "tetrahedron": (1, 2)}
 
 
 @dataclasses.dataclass
@@ -84,13 +88,17 @@ def boundary_points(mesh, name):
     return dmesh.compute_midpoints(msh, 0, verts.astype(np.int32))[:, :msh.topology.dim]
 
 
-def make_msh(geo, out):
-    """Mesh a gmsh .geo source (2D) and write the .msh file (format 4.1)."""
+def make_msh(geo, out, numbers=None):
+    """Mesh a gmsh .geo source in its own dimension (2D or 3D) and write the .msh file (format 4.1).
+    numbers: name -> value, set before the source is read (a .geo's DefineConstant, e.g. its size)."""
     import gmsh
-    gmsh.initialize(["", "-v", "2"])
+    args = ["", "-v", "2"]
+    for name, value in (numbers or {}).items():
+        args += ["-setnumber", str(name), repr(float(value))]
+    gmsh.initialize(args)
     try:
         gmsh.open(str(geo))
-        gmsh.model.mesh.generate(2)
+        gmsh.model.mesh.generate(gmsh.model.getDimension())
         gmsh.option.setNumber("Mesh.MshFileVersion", 4.1)
         tmp = str(out) + ".part.msh"
         gmsh.write(tmp)
@@ -101,8 +109,10 @@ def make_msh(geo, out):
 
 
 def read_mesh(path):
-    """A gmsh .msh file (2D) -> Mesh; its physical curve groups name the boundaries. Quadrilateral
-    or triangular cells of degree 1; ValueError says what is wrong with the file."""
+    """A gmsh .msh file (2D or 3D) -> Mesh; its physical groups one dimension below the cells
+    (curves in 2D, surfaces in 3D) name the boundaries. 2D: quadrilaterals or triangles of order 1;
+    3D: hexahedra of order 1 or tetrahedra of order 1 or 2 (10 nodes: a curved geometry). ValueError
+    says what is wrong with the file."""
     try:
         import gmsh
     except ImportError as exc:
@@ -122,20 +132,21 @@ def read_mesh(path):
             gmsh.open(str(path))
         except Exception as exc:  # gmsh raises a bare Exception with its own message
             raise ValueError(f"{path}: gmsh cannot read it ({exc})") from None
-        names = _physical_curves(gmsh.model)
-        _check_cells(path, gmsh.model)
-        msh, ft = compat.gmsh_to_mesh(gmsh.model, gdim=2)
+        dim = 3 if gmsh.model.getDimension() == 3 else 2
+        names = _physical_groups(gmsh.model, dim - 1)
+        (_check_cells_3d if dim == 3 else _check_cells)(path, gmsh.model)
+        msh, ft = compat.gmsh_to_mesh(gmsh.model, gdim=dim)
     finally:
         gmsh.finalize()
     return Mesh(msh, ft, names, source=str(path))
 
 
-def _physical_curves(model):
-    """Name -> tag of the gmsh model's physical curve groups (a nameless group by its tag)."""
+def _physical_groups(model, dim):
+    """Name -> tag of the gmsh model's physical groups of dimension dim (a nameless group by its tag)."""
     names = {}
-    for dim, tag in model.getPhysicalGroups():
-        if dim == 1:
-            names[model.getPhysicalName(dim, tag) or str(tag)] = tag
+    for d, tag in model.getPhysicalGroups():
+        if d == dim:
+            names[model.getPhysicalName(d, tag) or str(tag)] = tag
     return names
 
 
@@ -149,3 +160,24 @@ def _check_cells(path, model):
         got = ", ".join(sorted(p[0] for p in props)) or "none"
         raise ValueError(f"{path}: the cells must be all quadrilaterals or all triangles of order 1 "
                          f"(got {got})")
+
+
+def _check_cells_3d(path, model):
+    """A physical volume holds the cells: all hexahedra of order 1, or all tetrahedra of order 1
+    or 2 (gmsh names them by their node count: Hexahedron 8, Tetrahedron 4 or 10)."""
+    if not any(dim == 3 for dim, _ in model.getPhysicalGroups()):
+        raise ValueError(f"{path}: no physical volume (a 3D physical group holding the cells)")
+    props = [model.mesh.getElementProperties(t) for t in model.mesh.getElementTypes(3)]
+    got = sorted(p[0] for p in props)
+    if len(got) != 1 or got[0] not in ("Hexahedron 8", "Tetrahedron 4", "Tetrahedron 10"):
+        raise ValueError(f"{path}: the cells must be all 8-node hexahedra or all 4- or 10-node tetrahedra "
+                         f"(got {', '.join(got) or 'none'})")
+
+
+def volume(msh):
+    """The mesh's volume (area in 2D) in its current geometry."""
+    import ufl
+    from dolfinx import fem
+    from petsc4py import PETSc
+    one = fem.Constant(msh, PETSc.ScalarType(1.0))
+    return float(fem.assemble_scalar(fem.form(one * ufl.dx(domain=msh))))

@@ -27,7 +27,7 @@ from multiscale.fem import compat
 from multiscale.fem.bcs import BoundaryConditions, check_names
 from multiscale.fem.gauss import GaussData, mandel_strain
 from multiscale.fem.loads import Loads
-from multiscale.fem.mesh import CELL_TYPES, ELEMENTS, cell_name
+from multiscale.fem.mesh import CELL_TYPES, ELEMENTS, GEOMETRY_DEGREES, cell_name
 
 petsc = dolfinx.fem.petsc
 
@@ -55,21 +55,28 @@ def displacement_space(msh):
 
 
 class MeshMotion:
-    """The geometry nodes of a degree-1 mesh and their motion by a displacement function u."""
+    """The geometry nodes of a mesh and their motion by a displacement function u: the vertices
+    of straight-sided cells, or all nodes of a degree-2 geometry (10-node tetrahedra)."""
 
     def __init__(self, mesh, u):
         msh = mesh.mesh
         self.mesh, self.dim = msh, msh.topology.dim
         self.x0 = msh.geometry.x[:, :self.dim].copy()
-        ref_vertices = compat.reference_vertices(cell_name(msh))  # geometry dofmap order (degree-1 geometry)
-        self._vertex_expr = fem.Expression(u, ref_vertices)
+        degree = compat.geometry_degree(msh)
+        if degree not in GEOMETRY_DEGREES[cell_name(msh)]:
+            raise ValueError(f"{mesh.source}: the FEM takes a {cell_name(msh)} geometry of degree "
+                             f"{' or '.join(map(str, GEOMETRY_DEGREES[cell_name(msh)]))}, got {degree}")
+        ref_nodes = compat.reference_nodes(cell_name(msh), degree)  # geometry dofmap order
+        self._vertex_expr = fem.Expression(u, ref_nodes)
         self.gdofs = compat.geometry_dofmap(msh)
-        if self.gdofs.shape[1] != ref_vertices.shape[0]:
-            raise ValueError(f"{mesh.source}: the FEM needs a degree-1 geometry (straight-sided cells)")
+        if self.gdofs.shape[1] != ref_nodes.shape[0]:
+            raise ValueError(f"{mesh.source}: unexpected geometry dofmap ({self.gdofs.shape[1]} nodes a cell, "
+                             f"{ref_nodes.shape[0]} expected)")
         self._cells = np.arange(msh.topology.index_map(self.dim).size_local, dtype=np.int32)
 
     def vertex_increment(self):
-        """u at the geometry nodes, (n_nodes, dim) (evaluated, not read from S2 dofs)."""
+        """u at the geometry nodes, (n_nodes, dim) (evaluated, not read from S2 dofs); the
+        vertices of a degree-1 geometry."""
         vals = compat.eval_expression(self._vertex_expr, self.mesh, self._cells)
         out = np.zeros((self.mesh.geometry.x.shape[0], self.dim))
         out[self.gdofs.reshape(-1)] = vals[:, :self.dim]

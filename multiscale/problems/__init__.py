@@ -20,7 +20,8 @@ import importlib
 
 # type -> module; a new scene adds its line here
 PROBLEMS = {"biaxial": "multiscale.problems.biaxial", "footing": "multiscale.problems.footing",
-            "mesh": "multiscale.problems.mesh", "oedometer": "multiscale.problems.oedometer"}
+            "mesh": "multiscale.problems.mesh", "oedometer": "multiscale.problems.oedometer",
+            "triaxial": "multiscale.problems.triaxial"}
 
 
 class Problem(abc.ABC):
