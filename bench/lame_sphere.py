@@ -1,4 +1,4 @@
-"""Lame's thick-walled sphere (tests/lame_sphere.py) at a series of element sizes, in 10-node
+"""Lame's thick-walled sphere (tests/closed_forms.py) at a series of element sizes, in 10-node
 tetrahedra on the curved geometry and in P2 on straight-sided 4-node cells: the relative L2
 displacement errors, their successive and fitted orders, and the wall time of each solve (this
 machine, shared with other runs). Writes docs/triaxial/lame_sphere.json.
@@ -11,7 +11,7 @@ import tempfile
 import time
 
 from multiscale import fem
-from tests.lame_sphere import A, B, E, NU, P, ROOT, fitted_rate, rates, shell_error
+from tests.closed_forms import A, B, E, NU, P, ROOT, fitted_rate, rates, shell_error
 
 SIZES = (0.5, 0.35, 0.25, 0.18, 0.125)
 

@@ -139,7 +139,7 @@ def _main(argv):
     p.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its last checkpoint")
     p.set_defaults(func=_cmd_run)
     g = sub.add_parser("mesh", help="mesh a gmsh .geo source into a .msh file")
-    g.add_argument("geo", help="gmsh .geo file (2D; physical curves name the boundaries)")
+    g.add_argument("geo", help="gmsh .geo file (2D: physical curves name the boundaries; 3D: physical surfaces)")
     g.add_argument("--out", required=True, help=".msh file to write")
     g.set_defaults(func=_cmd_mesh)
     f = sub.add_parser("figures", help="the paper's figures and numbers from run folders (nothing is re-run)")

@@ -6,7 +6,7 @@ And 3D gmsh files: what read_mesh takes and what it refuses."""
 import numpy as np
 import pytest
 
-from lame_sphere import A, B, fitted_rate, rates, shell_error, shell_mesh
+from closed_forms import A, B, fitted_rate, rates, shell_error, shell_mesh
 from multiscale import fem
 
 
@@ -67,4 +67,22 @@ def test_3d_mesh_files_that_do_not_fit_are_refused(tmp_path, volume, message):
     geo.write_text(WEDGES_GEO.replace("{volume}", volume))
     path = str(fem.make_msh(geo, tmp_path / "wedges.msh"))
     with pytest.raises(ValueError, match=f"^{path}: {message}"):
+        fem.read_mesh(path)
+
+
+OVERLAP_GEO = """// a face in two physical groups (as Boundary{} with -= made in gmsh 4.13: signed tags stay)
+SetFactory("OpenCASCADE");
+Box(1) = {0, 0, 0, 1, 1, 1};
+Physical Surface("sides") = {1, 2, 3, 4};
+Physical Surface("ends") = {4, 5, 6};
+Physical Volume("body") = {1};
+"""
+
+
+def test_a_face_in_two_physical_groups_is_refused(tmp_path):
+    geo = tmp_path / "overlap.geo"
+    geo.write_text(OVERLAP_GEO)
+    path = str(fem.make_msh(geo, tmp_path / "overlap.msh"))
+    with pytest.raises(ValueError, match=f"^{path}: surface 4 is in two physical groups, sides and ends: "
+                                         f"a boundary must be in one$"):
         fem.read_mesh(path)

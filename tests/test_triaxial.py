@@ -9,6 +9,7 @@ import os
 import numpy as np
 import pytest
 
+from closed_forms import moduli, triaxial_smooth
 from conftest import ROOT
 from multiscale import cases, fem, run, solver
 from multiscale.cases import CaseError
@@ -32,11 +33,7 @@ def solve(problem, model, steps):
 
 
 def homogeneous(steps):
-    """Axial stress and volumetric strain after each step of the smooth specimen: step k shortens
-    the current height H0 (1 - (k-1) h) by H0 h, strain de_k = -h / (1 - (k-1) h), under uniaxial
-    stress increments (lateral stress held at -p): sigma_z += E de_k, each lateral side by -nu de_k."""
-    de = -H / (1 - H * np.arange(steps))
-    return -P0 + E * np.cumsum(de), np.cumprod((1 + de) * (1 - NU * de) ** 2) - 1
+    return triaxial_smooth(steps, E, NU, P0, H)
 
 
 def cylinder(tmp_path, n=2):
@@ -92,7 +89,7 @@ def test_rough_platens_stiffen_within_the_elastic_bounds(mesh):
     the height of twice the width: measured 1.0375 E on 2 x 2 x 4 cells, 1.0337 E on 4 x 4 x 8 (the
     end effect, resolved better on the finer mesh); the bounds below hold each within 1.5 % of E."""
     modulus = platen_modulus("problem.platens=rough", *mesh)
-    oedometric = E * (1 - NU) / ((1 + NU) * (1 - 2 * NU))
+    oedometric = moduli(E, NU)[1]
     assert E < modulus < oedometric
     assert 1.02 * E < modulus < 1.05 * E, modulus / E
 
@@ -110,11 +107,11 @@ def test_rough_cylinder_runs_and_writes_its_record(tmp_path):
     axial = [float(r["axial_stress"]) for r in rows]
     # above the smooth cylinder's -p - E e, below the oedometric bound
     smooth = homogeneous(2)[0]
-    oedometric = -P0 - E * (1 - NU) / ((1 + NU) * (1 - 2 * NU)) * H * np.arange(1, 3)
+    _, m, lam = moduli(E, NU)
+    oedometric = -P0 - m * H * np.arange(1, 3)
     assert all(o < a < s for o, a, s in zip(oedometric, axial, smooth)), axial
     # the held ends press sideways: the mean lateral stress lies between the free sides' -p and the
     # held section's -p + lambda e_z (measured -1.048 p and -1.095 p on these 48 cells)
-    lam = E * NU / ((1 + NU) * (1 - 2 * NU))
     lateral = [float(r["lateral_stress"]) for r in rows]
     assert all(-P0 - lam * H * k < s < -P0 for k, s in zip((1, 2), lateral)), lateral
     assert os.path.isfile(os.path.join(out, "fields.xdmf"))

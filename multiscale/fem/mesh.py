@@ -133,7 +133,7 @@ def read_mesh(path):
         except Exception as exc:  # gmsh raises a bare Exception with its own message
             raise ValueError(f"{path}: gmsh cannot read it ({exc})") from None
         dim = 3 if gmsh.model.getDimension() == 3 else 2
-        names = _physical_groups(gmsh.model, dim - 1)
+        names = _physical_groups(path, gmsh.model, dim - 1)
         (_check_cells_3d if dim == 3 else _check_cells)(path, gmsh.model)
         msh, ft = compat.gmsh_to_mesh(gmsh.model, gdim=dim)
     finally:
@@ -141,12 +141,18 @@ def read_mesh(path):
     return Mesh(msh, ft, names, source=str(path))
 
 
-def _physical_groups(model, dim):
-    """Name -> tag of the gmsh model's physical groups of dimension dim (a nameless group by its tag)."""
-    names = {}
+def _physical_groups(path, model, dim):
+    """Name -> tag of the gmsh model's physical groups of dimension dim (a nameless group by its tag).
+    A curve or surface in two of them is refused: dolfinx would tag its facets with one, silently."""
+    names, owner = {}, {}
     for d, tag in model.getPhysicalGroups():
         if d == dim:
-            names[model.getPhysicalName(d, tag) or str(tag)] = tag
+            name = model.getPhysicalName(d, tag) or str(tag)
+            names[name] = tag
+            for entity in model.getEntitiesForPhysicalGroup(d, tag):
+                if owner.setdefault(int(entity), name) != name:
+                    raise ValueError(f"{path}: {('curve', 'surface')[dim - 1]} {entity} is in two physical groups, "
+                                     f"{owner[int(entity)]} and {name}: a boundary must be in one")
     return names
 
 

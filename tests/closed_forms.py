@@ -1,7 +1,13 @@
-"""Lame's thick-walled sphere under inner pressure, for tests/test_fem3d.py and bench/lame_sphere.py:
-the closed form, and our solve of an octant of the shell (meshes/sphere_shell.geo, gmsh's
-OpenCASCADE kernel: a real spherical shell, symmetry planes x0, y0, z0) in P2 tetrahedra,
-its second-order nodes on the spheres (order 2) or a straight-sided geometry (order 1)."""
+"""The 3D closed forms the FEM is checked against, for tests/test_fem3d.py, tests/test_triaxial.py and
+the benches bench/lame_sphere.py, bench/triaxial_elastic.py:
+
+- Lame's thick-walled sphere under inner pressure, and our solve of an octant of the shell
+  (meshes/sphere_shell.geo, gmsh's OpenCASCADE kernel: a real spherical shell, symmetry planes x0,
+  y0, z0) in P2 tetrahedra, their second-order nodes on the spheres (order 2) or a straight-sided
+  geometry (order 1);
+- the linear-elastic triaxial specimen between smooth platens: homogeneous, step by step on the
+  updated geometry; and the bounds of rough platens' apparent modulus.
+"""
 import os
 
 import numpy as np
@@ -53,3 +59,19 @@ def rates(rows):
 def fitted_rate(rows):
     """The least-squares slope of log(error) against log(size)."""
     return float(np.polyfit(np.log([r["size"] for r in rows]), np.log([r["error"] for r in rows]), 1)[0])
+
+
+def triaxial_smooth(steps, young, poisson, pressure, increment):
+    """(axial stress, volumetric strain) after each step of a prismatic specimen between smooth
+    platens, the top moved by increment x the initial height H0 a step: step k shortens the current
+    height H0 (1 - (k-1) h) by H0 h, a strain de_k = -h / (1 - (k-1) h), under a uniaxial stress
+    increment (the lateral stress held at -p): sigma_z += E de_k, each lateral side by -nu de_k."""
+    de = -increment / (1 - increment * np.arange(steps))
+    return -pressure + young * np.cumsum(de), np.cumprod((1 + de) * (1 - poisson * de) ** 2) - 1
+
+
+def moduli(young, poisson):
+    """(uniaxial E, oedometric M = E (1 - nu) / ((1 + nu) (1 - 2 nu)), Lame's lambda): the bounds of
+    rough platens' apparent modulus (free ends, every section held) and of their lateral stress."""
+    lam = young * poisson / ((1 + poisson) * (1 - 2 * poisson))
+    return young, young * (1 - poisson) / ((1 + poisson) * (1 - 2 * poisson)), lam
