@@ -68,7 +68,7 @@ def _cmd_mesh(args):
     from multiscale import fem
     try:
         fem.make_msh(args.geo, args.out)
-        m = fem.read_mesh(args.out)
+        m = fem.read_mesh(args.out, dim=None)
     except Exception as exc:  # ValueError from read_mesh; gmsh raises plain Exceptions with its message
         raise CaseError(f"mesh: {args.geo}: {exc}") from None
     cells = m.mesh.topology.index_map(m.mesh.topology.dim).size_local

@@ -34,7 +34,7 @@ def lame_sphere(x):
 def shell_mesh(directory, h, order=2):
     """The octant meshed at element size h, geometry of the given order, read back."""
     path = fem.make_msh(SHELL, os.path.join(directory, f"shell_{h:g}_{order}.msh"), {"h": h, "order": order})
-    return fem.read_mesh(str(path))
+    return fem.read_mesh(str(path), dim=3)
 
 
 def shell_error(directory, h, order=2):

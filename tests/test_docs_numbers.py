@@ -404,3 +404,39 @@ def test_results_pages_are_short_and_name_no_commit(page):
     # a commit hash on its own (a folder named after the commit it ran on, `paper/*-a037625/`, is a file name)
     hashes = [h for h in re.findall(r"(?<![\w\-/*.])[0-9a-f]{7,40}(?![\w])", md) if re.search(r"[a-f]", h) and re.search(r"\d", h)]
     assert not hashes, f"{page} names commits: {hashes}"
+
+
+def same_as_shown(cell, value, where):
+    """A table cell ("8.54e-03", "1.0375", "" for none) equals value to its last digit shown."""
+    if value is None:
+        assert cell == "", f"{where}: shows {cell!r}, expected nothing"
+        return
+    mantissa, _, exponent = cell.partition("e")
+    decimals = len(mantissa.split(".")[1]) if "." in mantissa else 0
+    scale = 10.0 ** int(exponent or 0)
+    assert abs(float(cell) - value) <= 0.5 * 10.0 ** -decimals * scale * (1 + 1e-9), f"{where}: shows {cell}, the file gives {value:.6g}"
+
+
+def test_triaxial_tables_are_the_benches_files():
+    md = text("docs/triaxial.md")
+    with open(os.path.join(DOCS, "triaxial", "lame_sphere.json")) as f:
+        lame = json.load(f)
+    curved, straight = lame["curved_10_node"], lame["straight_4_node_geometry"]
+    for i, (c, s) in enumerate(zip(curved["rows"], straight["rows"])):
+        label = f"{c['h']:g}"
+        rates = (curved["successive_rates"][i - 1], straight["successive_rates"][i - 1]) if i else (None, None)
+        for cell, value in zip(row(md, label, 7), (c["cells"], c["size"], c["error"], rates[0], s["error"], rates[1])):
+            same_as_shown(cell, value, f"docs/triaxial.md row {label}")
+    check_phrase(md, r"fitted over all five:\s+(\S+)\)", [curved["fitted_rate"]], "docs/triaxial.md")
+    check_phrase(md, r"bounds it \(fitted: (\S+)\)", [straight["fitted_rate"]], "docs/triaxial.md")
+    with open(os.path.join(DOCS, "triaxial", "elastic.json")) as f:
+        elastic = json.load(f)
+    for r in elastic["smooth"]:
+        values = (r["gauss_points"], r["axial_stress_error"], r["lateral_stress_error"], r["volumetric_strain_error"])
+        for cell, value in zip(row(md, r["specimen"], 5), values):
+            same_as_shown(cell, value, f"docs/triaxial.md smooth {r['specimen']}")
+    for r in elastic["rough"]:
+        for cell, value in zip(row(md, r["specimen"], 4), (r["gauss_points"], r["modulus_over_young"],
+                                                           r["lateral_stress_over_p"])):
+            same_as_shown(cell, value, f"docs/triaxial.md rough {r['specimen']}")
+    check_phrase(md, r"oedometric M = (\S+) E", [elastic["rough"][0]["oedometric_over_young"]], "docs/triaxial.md")

@@ -67,7 +67,7 @@ def test_3d_mesh_files_that_do_not_fit_are_refused(tmp_path, volume, message):
     geo.write_text(WEDGES_GEO.replace("{volume}", volume))
     path = str(fem.make_msh(geo, tmp_path / "wedges.msh"))
     with pytest.raises(ValueError, match=f"^{path}: {message}"):
-        fem.read_mesh(path)
+        fem.read_mesh(path, dim=3)
 
 
 OVERLAP_GEO = """// a face in two physical groups (as Boundary{} with -= made in gmsh 4.13: signed tags stay)
@@ -85,4 +85,4 @@ def test_a_face_in_two_physical_groups_is_refused(tmp_path):
     path = str(fem.make_msh(geo, tmp_path / "overlap.msh"))
     with pytest.raises(ValueError, match=f"^{path}: surface 4 is in two physical groups, sides and ends: "
                                          f"a boundary must be in one$"):
-        fem.read_mesh(path)
+        fem.read_mesh(path, dim=3)

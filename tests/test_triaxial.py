@@ -129,8 +129,12 @@ def test_bad_input_names_the_key(tmp_path):
     with pytest.raises(CaseError, match="^problem.mesh_file: file not found: .*nowhere.msh"):
         build(f"problem.mesh_file={tmp_path / 'nowhere.msh'}")
     annulus = str(fem.make_msh(os.path.join(ROOT, "meshes", "annulus.geo"), tmp_path / "annulus.msh"))
-    with pytest.raises(CaseError, match=f"^problem: {annulus}: a triaxial specimen needs a 3D mesh, got a 2D one$"):
+    with pytest.raises(CaseError, match=f"^problem: {annulus}: a 2D mesh, where a 3D one is needed$"):
         build(f"problem.mesh_file={annulus}")
+    cylinder_msh = cylinder(tmp_path)
+    with pytest.raises(CaseError, match=f"^problem: {cylinder_msh}: a 3D mesh, where a 2D one is needed$"):
+        run.build_problem(cases.from_dict({"problem": {"type": "biaxial", "mesh_file": cylinder_msh},
+                                           "material": {"type": "linear_elastic"}}))
     shell = str(fem.make_msh(os.path.join(ROOT, "meshes", "sphere_shell.geo"), tmp_path / "shell.msh", {"h": 0.5}))
     with pytest.raises(CaseError, match=f"^problem: {shell}: no boundary named bottom, lateral, top "):
         build(f"problem.mesh_file={shell}", "problem.platens=rough")

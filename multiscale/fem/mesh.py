@@ -108,11 +108,12 @@ def make_msh(geo, out, numbers=None):
     return out
 
 
-def read_mesh(path):
-    """A gmsh .msh file (2D or 3D) -> Mesh; its physical groups one dimension below the cells
-    (curves in 2D, surfaces in 3D) name the boundaries. 2D: quadrilaterals or triangles of order 1;
-    3D: hexahedra of order 1 or tetrahedra of order 1 or 2 (10 nodes: a curved geometry). ValueError
-    says what is wrong with the file."""
+def read_mesh(path, dim=2):
+    """A gmsh .msh file -> Mesh; its physical groups one dimension below the cells (curves in 2D,
+    surfaces in 3D) name the boundaries. 2D: quadrilaterals or triangles of order 1; 3D: hexahedra
+    of order 1 or tetrahedra of order 1 or 2 (10 nodes: a curved geometry). dim: the dimension the
+    caller needs (2, 3; None takes either): the plane-strain problems keep 2, so that a 3D file is
+    refused there. ValueError says what is wrong with the file."""
     try:
         import gmsh
     except ImportError as exc:
@@ -132,10 +133,12 @@ def read_mesh(path):
             gmsh.open(str(path))
         except Exception as exc:  # gmsh raises a bare Exception with its own message
             raise ValueError(f"{path}: gmsh cannot read it ({exc})") from None
-        dim = 3 if gmsh.model.getDimension() == 3 else 2
-        names = _physical_groups(path, gmsh.model, dim - 1)
-        (_check_cells_3d if dim == 3 else _check_cells)(path, gmsh.model)
-        msh, ft = compat.gmsh_to_mesh(gmsh.model, gdim=dim)
+        found = 3 if gmsh.model.getDimension() == 3 else 2
+        if dim is not None and found != dim:
+            raise ValueError(f"{path}: a {found}D mesh, where a {dim}D one is needed")
+        names = _physical_groups(path, gmsh.model, found - 1)
+        (_check_cells_3d if found == 3 else _check_cells)(path, gmsh.model)
+        msh, ft = compat.gmsh_to_mesh(gmsh.model, gdim=found)
     finally:
         gmsh.finalize()
     return Mesh(msh, ft, names, source=str(path))

@@ -67,9 +67,7 @@ class TriaxialProblem(Problem):
         from multiscale import fem
         s = self.spec
         if s.mesh_file:
-            mesh = fem.read_mesh(s.mesh_file)  # physical surfaces bottom, top, lateral
-            if mesh.mesh.topology.dim != 3:
-                raise ValueError(f"{s.mesh_file}: a triaxial specimen needs a 3D mesh, got a 2D one")
+            mesh = fem.read_mesh(s.mesh_file, dim=3)  # physical surfaces bottom, top, lateral
         else:
             msh = fem.create_box((s.width, s.depth, s.height), (s.nx, s.ny, s.nz), s.cell)
             tol = 1e-8 * s.height
