@@ -38,14 +38,19 @@ def solve(name, platens, overrides):
                        "wall_s": round(time.time() - t, 2)}
 
 
+def largest_relative(got, want):
+    return float(np.max(np.abs(got - want) / np.abs(want)))
+
+
 def smooth(name, overrides):
     case, rec, row = solve(name, "smooth", overrides)
     m, p = case.material, case.problem.confining_pressure
     axial, volumetric = triaxial_smooth(len(rec["axial_stress"]), m.young, m.poisson, p, case.loading.increment)
-    rel = lambda got, want: float(np.max(np.abs(got - want) / np.abs(want)))  # noqa: E731
     return dict(row, steps=len(axial), final_axial_stress=float(rec["axial_stress"][-1]),
-                closed_form_axial_stress=float(axial[-1]), axial_stress_error=rel(rec["axial_stress"], axial),
-                lateral_stress_error=rel(rec["lateral_stress"], -p), volumetric_strain_error=rel(rec["volumetric_strain"], volumetric))
+                closed_form_axial_stress=float(axial[-1]),
+                axial_stress_error=largest_relative(rec["axial_stress"], axial),
+                lateral_stress_error=largest_relative(rec["lateral_stress"], -p),
+                volumetric_strain_error=largest_relative(rec["volumetric_strain"], volumetric))
 
 
 def rough(name, overrides):

@@ -414,7 +414,8 @@ def same_as_shown(cell, value, where):
     mantissa, _, exponent = cell.partition("e")
     decimals = len(mantissa.split(".")[1]) if "." in mantissa else 0
     scale = 10.0 ** int(exponent or 0)
-    assert abs(float(cell) - value) <= 0.5 * 10.0 ** -decimals * scale * (1 + 1e-9), f"{where}: shows {cell}, the file gives {value:.6g}"
+    assert abs(float(cell) - value) <= 0.5 * 10.0 ** -decimals * scale * (1 + 1e-9), \
+        f"{where}: shows {cell}, the file gives {value:.6g}"
 
 
 def test_triaxial_tables_are_the_benches_files():

@@ -11,7 +11,7 @@ import pytest
 
 from closed_forms import moduli, triaxial_smooth
 from conftest import ROOT
-from multiscale import cases, fem, run, solver
+from multiscale import cases, fem, problems, run, solver
 from multiscale.cases import CaseError
 
 CASE = os.path.join(ROOT, "cases", "triaxial_elastic.toml")
@@ -149,5 +149,20 @@ def test_a_2d_packing_for_the_3d_model_is_refused():
     case = cases.load(CASE, ["problem.nx=2", "problem.ny=2", "problem.nz=1", "material.type=rve",
                              f"material.packing={packing}", "material.workers=1"])
     problem, model = run.build_problem(case)
-    with pytest.raises(CaseError, match=r"^material.packing: 2D packings \(strain size 3\) for a model of strain size 6$"):
+    with pytest.raises(CaseError, match=r"^material.packing: 2D packings \(strain size 3\) for a model of "
+                                        r"strain size 6$"):
         run.build_material(case, problem, model.n_points, model.strain_size)
+
+
+@pytest.mark.parametrize("name, rves", [("triaxial_rough", 128), ("triaxial_rough_8192", 8192)])
+def test_the_rve_cases_are_valid_and_of_their_size(name, rves):
+    """The reduced and the original's case files: rough platens, 100 kPa, 100 steps of 0.1 %, one RVE
+    of the 3D packing per Gauss point of the 20-node hexahedra."""
+    case = cases.load(os.path.join(ROOT, "cases", f"{name}.toml"))
+    p = case.problem
+    assert (p.type, p.platens, p.cell, p.confining_pressure) == ("triaxial", "rough", "hexahedron", 1e5)
+    assert (p.width, p.depth, p.height) == (0.05, 0.05, 0.1)
+    assert (case.loading.increment, case.loading.target) == (1e-3, 0.1)
+    assert case.material.type == "rve" and case.material.packing.endswith("rve/rve3d_1000.yade.bin")
+    cells, per_cell = problems.build(p).planned_cells()
+    assert (cells * per_cell, cells) == (rves, rves // 8)
