@@ -430,6 +430,13 @@ def test_triaxial_tables_are_the_benches_files():
             same_as_shown(cell, value, f"docs/triaxial.md row {label}")
     check_phrase(md, r"fitted over all five:\s+(\S+)\)", [curved["fitted_rate"]], "docs/triaxial.md")
     check_phrase(md, r"bounds it \(fitted: (\S+)\)", [straight["fitted_rate"]], "docs/triaxial.md")
+    with open(os.path.join(DOCS, "triaxial", "lame_sphere_debian13.json")) as f:
+        d13 = json.load(f)
+    c13, s13 = d13["curved_10_node"], d13["straight_4_node_geometry"]
+    check_phrase(md, r"orders are (\S+), (\S+), (\S+), (\S+) \(curved, fitted (\S+)\)",
+                 c13["successive_rates"] + [c13["fitted_rate"]], "docs/triaxial.md")
+    check_phrase(md, r"and (\S+), (\S+), (\S+), (\S+) \(straight-sided, fitted (\S+)\)",
+                 s13["successive_rates"] + [s13["fitted_rate"]], "docs/triaxial.md")
     with open(os.path.join(DOCS, "triaxial", "elastic.json")) as f:
         elastic = json.load(f)
     for r in elastic["smooth"]:
