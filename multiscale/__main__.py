@@ -68,7 +68,7 @@ def _cmd_mesh(args):
     from multiscale import fem
     try:
         fem.make_msh(args.geo, args.out)
-        m = fem.read_mesh(args.out)
+        m = fem.read_mesh(args.out, dim=None)
     except Exception as exc:  # ValueError from read_mesh; gmsh raises plain Exceptions with its message
         raise CaseError(f"mesh: {args.geo}: {exc}") from None
     cells = m.mesh.topology.index_map(m.mesh.topology.dim).size_local
@@ -139,7 +139,7 @@ def _main(argv):
     p.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its last checkpoint")
     p.set_defaults(func=_cmd_run)
     g = sub.add_parser("mesh", help="mesh a gmsh .geo source into a .msh file")
-    g.add_argument("geo", help="gmsh .geo file (2D; physical curves name the boundaries)")
+    g.add_argument("geo", help="gmsh .geo file (2D: physical curves name the boundaries; 3D: physical surfaces)")
     g.add_argument("--out", required=True, help=".msh file to write")
     g.set_defaults(func=_cmd_mesh)
     f = sub.add_parser("figures", help="the paper's figures and numbers from run folders (nothing is re-run)")
