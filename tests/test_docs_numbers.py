@@ -448,3 +448,19 @@ def test_triaxial_tables_are_the_benches_files():
                                                            r["lateral_stress_over_p"])):
             same_as_shown(cell, value, f"docs/triaxial.md rough {r['specimen']}")
     check_phrase(md, r"oedometric M = (\S+) E", [elastic["rough"][0]["oedometric_over_young"]], "docs/triaxial.md")
+
+
+def test_adaptivity_tables_are_its_csv_files():
+    md = text("docs/adaptivity.md")
+    pct = lambda r, k: [100 * float(r[k])]  # noqa: E731
+    for r in read_csv(os.path.join(DOCS, "adaptivity", "reduced.csv")):
+        spread = [float(r["l2_over_spread"])] if r["tolerance"] != "twin" else None
+        check_row(md, f"{r['case']} {r['tolerance']}", pct(r, "dem_work_ratio"), pct(r, "active_share_mean"),
+                  pct(r, "l2"), spread, pct(r, "peak"), pct(r, "stress_at_end"), where="reduced")
+    for r in read_csv(os.path.join(DOCS, "adaptivity", "runs.csv")):
+        check_row(md, f"paper {r['case']} {r['tolerance']}", pct(r, "dem_work_ratio"), pct(r, "active_share_mean"),
+                  [float(r["wall_s"]) / 60], pct(r, "l2"), [float(r["l2_over_spread"])], pct(r, "peak"),
+                  pct(r, "stress_at_10pc"), where="paper size")
+    for r in read_csv(os.path.join(DOCS, "adaptivity", "answers_reduced_rough.csv")):
+        check_row(md, r["what"], pct(r, "dem_work_ratio"), pct(r, "active_share_mean"), pct(r, "l2"), pct(r, "peak"),
+                  where="answers")
