@@ -3,6 +3,7 @@ What the CLI and the tests call; nothing here parses arguments."""
 import dataclasses
 import json
 import logging
+import math
 import os
 import time
 
@@ -16,10 +17,15 @@ log = logging.getLogger("multiscale")
 
 
 # Memory a run needs, estimated before anything is allocated: the driver's interpreter and
-# libraries, the FEM per cell (spaces, sparse Jacobian, quadrature data; conservative), and per
-# Gauss point an RVE in memory (its server process and its trial child's copied pages: about 12
-# times the packing file, measured at paper size: 613 + 612 MB for 256 RVEs of a 381 kB file).
-BASE_BYTES, CELL_BYTES, RVE_FILE_FACTOR = 200e6, 50e3, 12.0
+# libraries, the FEM per cell by the mesh's dimension (spaces, sparse Jacobian, LU factors,
+# quadrature data): 2D conservative; 3D (20-node hexahedra, 2x2x2 Gauss points) the driver's peak
+# over its start per cell at 12 x 12 x 24 hexahedra, the largest bench/fem_scale.py measures
+# (docs/triaxial/fem_scale.json: the LU's fill grows faster than the cells, so beyond that size
+# this is low); and per Gauss point an RVE in memory (its server process and its trial child's
+# copied pages: about 12 times the packing file, measured in 2D at paper size: 613 + 612 MB for 256
+# RVEs of a 381 kB file; a 3D packing's estimate comes from its file in the same way).
+BASE_BYTES, RVE_FILE_FACTOR = 200e6, 12.0
+CELL_BYTES = {2: 50e3, 3: 400e3}
 
 
 def _available_bytes():
@@ -30,20 +36,53 @@ def _available_bytes():
     return float("inf")
 
 
-def check_memory(case, n_cells, points_per_cell):
-    """A CaseError if the run would not fit in this machine's available memory."""
-    m = case.material
-    rve = 0.0
-    if m.type == "rve":
-        paths = [m.packing.replace("{seed}", str(s)) for s in m.packing_seeds] or [m.packing]
-        sizes = [os.path.getsize(p) for p in paths if os.path.isfile(p)]
-        rve = RVE_FILE_FACTOR * max(sizes, default=0)
-    need = BASE_BYTES + n_cells * (CELL_BYTES + points_per_cell * rve)
-    available = _available_bytes()
-    if need > available:
-        raise CaseError(f"problem: {n_cells} cells ({n_cells * points_per_cell} Gauss points"
-                        f"{', one RVE each' if rve else ''}) need about {need / 1e9:.1f} GB, and this machine has "
-                        f"{available / 1e9:.1f} GB available: use a coarser mesh or a larger machine")
+def _hosts():
+    """The machines the RVE workers spread over: those of the MPI ranks (by boot id: network
+    namespaces on one machine share its memory), else this one."""
+    from multiscale import mpi
+    ranks = mpi.ranks()
+    return len({i["place"].split(":")[0] for i in ranks.info}) if ranks else 1
+
+
+def rve_bytes(m):
+    """Memory of one RVE of the material table m: RVE_FILE_FACTOR x its largest packing file
+    (0 where none is there yet: packing_paths then refuses the case)."""
+    if m.type != "rve":
+        return 0.0
+    paths = [m.packing.replace("{seed}", str(s)) for s in m.packing_seeds] or [m.packing]
+    sizes = [os.path.getsize(p) for p in paths if os.path.isfile(p)]
+    return RVE_FILE_FACTOR * max(sizes, default=0)
+
+
+def nodes_needed(fem_bytes, rves_bytes, available):
+    """Nodes of this one's available memory that hold the run: the driver's FEM on the first,
+    the RVEs spread evenly over all; None where the FEM alone does not fit on one."""
+    if fem_bytes >= available:
+        return None
+    return max(1, math.ceil(rves_bytes / (available - fem_bytes)))
+
+
+def memory_need(case, n_cells, points_per_cell, dim=2):
+    """(the driver's bytes with its FEM, the RVEs' bytes) of a run on a mesh of the dimension."""
+    return BASE_BYTES + n_cells * CELL_BYTES[dim], n_cells * points_per_cell * rve_bytes(case.material)
+
+
+def check_memory(case, n_cells, points_per_cell, dim=2, available=None, hosts=None):
+    """A CaseError if the run would not fit in the memory of its hosts (this machine's available
+    memory each, the driver's FEM on this one), giving the figure and the nodes that would hold it."""
+    fem_bytes, rves_bytes = memory_need(case, n_cells, points_per_cell, dim)
+    available = _available_bytes() if available is None else available
+    hosts = _hosts() if hosts is None else hosts
+    if fem_bytes + rves_bytes / hosts <= available:
+        return
+    nodes = nodes_needed(fem_bytes, rves_bytes, available)
+    where = f"on {hosts} nodes of " if hosts > 1 else "and this machine has "
+    advice = ("no number of nodes holds the driver's FEM: use a coarser mesh or a larger machine" if nodes is None
+              else f"{nodes} nodes like this one would hold it (one MPI rank or more on each), or use a coarser mesh")
+    raise CaseError(f"problem: {n_cells} cells ({n_cells * points_per_cell} Gauss points"
+                    f"{', one RVE each' if rves_bytes else ''}) need about {(fem_bytes + rves_bytes) / 1e9:.1f} GB "
+                    f"(the FEM {fem_bytes / 1e9:.1f} GB, the RVEs {rves_bytes / 1e9:.1f} GB), {where}"
+                    f"{available / 1e9:.1f} GB available: {advice}")
 
 
 def build_problem(case):
@@ -54,7 +93,7 @@ def build_problem(case):
     problem = problems.build(case.problem)
     planned = problem.planned_cells()
     if planned is not None:
-        check_memory(case, *planned)
+        check_memory(case, *planned, dim=problem.dim)
     for f in dataclasses.fields(case.problem):
         path = getattr(case.problem, f.name)
         if f.metadata.get("path") and path and not os.path.isfile(path):
@@ -63,7 +102,7 @@ def build_problem(case):
     try:
         mesh = problem.mesh()
         n_cells, points_per_cell = fem.cell_count(mesh.mesh)
-        check_memory(case, n_cells, points_per_cell)
+        check_memory(case, n_cells, points_per_cell, dim=mesh.mesh.topology.dim)
         dirichlet, tractions = problem.conditions(mesh)
         n_points = n_cells * points_per_cell
         problem.use_material(case.material, lambda: sorted(set(packing_paths(case.material, n_points))))

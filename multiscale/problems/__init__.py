@@ -32,6 +32,7 @@ class Problem(abc.ABC):
     columns = ()         # this problem's record columns, after the load parameter
     free = ()            # named boundaries left traction-free on purpose
     response = None      # the record column of the resultant a softening sheds (newton.refine_drop)
+    dim = 2              # of its meshes (the memory check's FEM cost per cell)
 
     def __init__(self, spec):
         self.spec = spec

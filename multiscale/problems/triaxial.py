@@ -62,6 +62,7 @@ class TriaxialProblem(Problem):
     record_file = "triaxial.csv"
     columns = ("axial_stress", "lateral_stress", "volumetric_strain")
     response = "axial_stress"
+    dim = 3
 
     def mesh(self):
         from multiscale import fem

@@ -1,0 +1,68 @@
+"""run.check_memory: the estimate before anything starts, from the packing file the case names
+(a 2D packing, and a file standing in for a 3D one: only its size enters), and the one-line
+refusal that gives the figure and the nodes that would hold it."""
+import os
+
+import pytest
+
+from conftest import ROOT
+from multiscale import cases, run
+from multiscale.cases import CaseError
+
+TRIAXIAL = os.path.join(ROOT, "cases", "triaxial_rough_8192.toml")
+PACKING_2D = os.path.join(ROOT, "rve", "rve_100.yade.bin")
+
+
+def triaxial(packing):
+    return cases.load(TRIAXIAL, [f"material.packing={packing}"])
+
+
+def need(case, cells, points, dim):
+    return run.memory_need(case, cells, points, dim)
+
+
+def test_a_3d_packing_file_sets_the_rve_share(tmp_path):
+    small, large = tmp_path / "small.yade.bin", tmp_path / "large.yade.bin"
+    small.write_bytes(b"x" * 100_000)
+    large.write_bytes(b"x" * 200_000)
+    a, b = need(triaxial(small), 1024, 8, 3), need(triaxial(large), 1024, 8, 3)
+    assert a[0] == b[0]  # the FEM's share does not depend on the packing
+    assert b[1] == 2 * a[1]
+    assert a[1] == 8192 * run.RVE_FILE_FACTOR * 100_000
+
+
+def test_3d_cells_cost_more_than_2d_ones():
+    case = cases.load(os.path.join(ROOT, "cases", "tiny_elastic.toml"), [])
+    assert need(case, 10_000, 8, 3)[0] > need(case, 10_000, 4, 2)[0]
+
+
+def test_a_run_that_does_not_fit_refuses_with_the_nodes_that_hold_it(tmp_path):
+    packing = tmp_path / "p.yade.bin"
+    packing.write_bytes(b"x" * 400_000)
+    case = triaxial(packing)
+    fem, rves = need(case, 1024, 8, 3)
+    available = fem + rves / 3.5  # four nodes of it hold the run, three do not
+    with pytest.raises(CaseError) as err:
+        run.check_memory(case, 1024, 8, dim=3, available=available, hosts=1)
+    msg = str(err.value)
+    assert f"need about {(fem + rves) / 1e9:.1f} GB" in msg
+    assert "\n" not in msg and msg.startswith("problem: 1024 cells (8192 Gauss points, one RVE each)")
+    assert "4 nodes like this one would hold it" in msg
+    run.check_memory(case, 1024, 8, dim=3, available=available, hosts=4)  # fits over four machines
+    with pytest.raises(CaseError, match="on 3 nodes of"):
+        run.check_memory(case, 1024, 8, dim=3, available=available, hosts=3)
+
+
+def test_a_driver_fem_too_large_for_any_node_says_so():
+    fem, _ = need(triaxial(PACKING_2D), 1024, 8, 3)
+    with pytest.raises(CaseError, match="no number of nodes holds the driver's FEM"):
+        run.check_memory(triaxial(PACKING_2D), 1024, 8, dim=3, available=0.9 * fem, hosts=1)
+
+
+def test_the_2d_estimate_from_the_packing_file():
+    case = cases.load(os.path.join(ROOT, "cases", "tiny_elastic.toml"),
+                      ["material.type=rve", f"material.packing={PACKING_2D}"])
+    fem, rves = need(case, 512, 4, 2)
+    assert fem == run.BASE_BYTES + 512 * run.CELL_BYTES[2]
+    assert rves == 2048 * run.RVE_FILE_FACTOR * os.path.getsize(PACKING_2D)
+    run.check_memory(case, 512, 4, dim=2, available=1.01 * (fem + rves), hosts=1)
