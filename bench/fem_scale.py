@@ -20,6 +20,7 @@ fem_scale.csv (wall times: this machine's two cores, shared with other engineers
 import argparse
 import csv
 import json
+import math
 import os
 import resource
 import subprocess
@@ -133,13 +134,15 @@ def alternatives(model, b, lu_delta):
         ksp.getPC().setType(pc_type)
         ksp.setTolerances(rtol=LINEAR_RTOL, atol=0.0, max_it=20000)
         ksp.setOperators(A)
+        c = time.process_time()
         _, setup = timed(ksp.setUp)
         x = b.duplicate()
         _, solve = timed(ksp.solve, b, x)
+        cpu = time.process_time() - c
         diff = float(np.linalg.norm(x.array - lu_delta) / np.linalg.norm(lu_delta))
         rows.append({"solver": name, "rtol": LINEAR_RTOL, "setup_s": round(setup, 4), "solve_s": round(solve, 4),
-                     "iterations": ksp.getIterationNumber(), "converged": ksp.getConvergedReason() > 0,
-                     "relative_difference_from_lu": diff})
+                     "cpu_s": round(cpu, 4), "iterations": ksp.getIterationNumber(),
+                     "converged": ksp.getConvergedReason() > 0, "relative_difference_from_lu": diff})
         print("alternative", rows[-1], flush=True)
     return rows
 
@@ -174,9 +177,11 @@ def measure(nx, ny, nz, with_alternatives):
     out.update({f"{p}_s": float(np.median([w[p] for w in walls])) for p in PARTS})
     out["iteration_s"] = sum(out[f"{p}_s"] for p in PARTS)
     out["iteration_cpu_s"] = float(np.median([sum(c.values()) for c in cpus]))
-    out["factorisation_cpu_s"] = float(np.median([c["factorisation"] for c in cpus]))
+    out.update({f"{p}_cpu_s": float(np.median([c[p] for c in cpus])) for p in PARTS})
     out["newton_correction_s"] = whole
-    out.update({"driver_rss_before_build_bytes": base, "driver_peak_rss_bytes": peak})
+    out.update({"driver_rss_before_build_bytes": base, "driver_peak_rss_bytes": peak,
+                "driver_bytes_per_cell": (peak - base) / model.n_cells,
+                "load_average_1min": os.getloadavg()[0]})  # what else ran: the machine is shared
     if with_alternatives:
         out["alternatives"] = alternatives(model, lu_b, lu_delta)
     return out
@@ -190,18 +195,23 @@ def iterations_per_step():
 
 def decision(row, iters):
     """The FEM's and the DEM's seconds per Newton iteration at 8,192 RVEs on each core count, the FEM's
-    share, and the 100-step case's wall time (FEM serial, the workers waiting on it)."""
+    share, and the 100-step case's wall time (FEM serial, the workers waiting on it): for the FEM's
+    wall time as measured and for its processor time (what it would take on an idle core; the
+    figure most favourable to keeping it serial); and, as arithmetic on the measured parts, the
+    processor time without the tangent's assembly and factorisation (a modified Newton that keeps
+    the factors: whether the Newton iterations then converge is not measured here)."""
     dem_core_s = RVES * DEM_STEP_S * DEM_STEPS_PER_PASS * PASSES_PER_STEP / iters  # an iteration, one core
-    fem = row["iteration_s"]
     out = []
-    for cores in CORES:
-        dem = dem_core_s / cores
-        wall = STEPS * iters * (fem + dem)
-        rec = {"cores": cores, "dem_s_per_iteration": dem, "fem_s_per_iteration": fem,
-               "fem_share": fem / (fem + dem), "wall_100_steps_h": wall / 3600}
-        if cores in ORIGINAL_S:
-            rec["original_wall_h"] = ORIGINAL_S[cores] / 3600
-        out.append(rec)
+    kept = row["iteration_cpu_s"] - row["tangent_cpu_s"] - row["factorisation_cpu_s"]
+    for basis, fem in (("wall", row["iteration_s"]), ("processor", row["iteration_cpu_s"]),
+                       ("processor, tangent and LU factors kept", kept)):
+        for cores in CORES:
+            dem = dem_core_s / cores
+            rec = {"fem_time": basis, "cores": cores, "dem_s_per_iteration": dem, "fem_s_per_iteration": fem,
+                   "fem_share": fem / (fem + dem), "wall_100_steps_h": STEPS * iters * (fem + dem) / 3600,
+                   "wall_100_steps_dem_only_h": STEPS * iters * dem / 3600,
+                   "original_wall_h": ORIGINAL_S[cores] / 3600 if cores in ORIGINAL_S else None}
+            out.append(rec)
     return out
 
 
@@ -209,13 +219,11 @@ def child(nx, ny, nz, alt):
     sys.stdout.write("RESULT " + json.dumps(measure(nx, ny, nz, alt)) + "\n")
 
 
-def main():
-    a = argparse.ArgumentParser()
-    a.add_argument("--one", type=int, nargs=3, help="measure one size in this process (internal)")
-    a.add_argument("--alternatives", action="store_true")
-    args = a.parse_args()
-    if args.one:
-        return child(*args.one, args.alternatives)
+OUT = os.path.join(ROOT, "docs", "triaxial", "fem_scale.json")
+
+
+def measure_all():
+    """Every size in a fresh process: their rows, the alternatives' in theirs."""
     rows = []
     for size in SIZES:
         cmd = [sys.executable, "-m", "bench.fem_scale", "--one", *map(str, size)]
@@ -223,33 +231,69 @@ def main():
         done = subprocess.run(cmd, cwd=ROOT, check=True, capture_output=True, text=True)
         rows.append(json.loads([ln for ln in done.stdout.splitlines() if ln.startswith("RESULT ")][-1][7:]))
         print({k: v for k, v in rows[-1].items() if k != "alternatives"}, flush=True)
+    return rows
+
+
+def summarise(rows, alternatives):
+    """The file's content: the sizes, the alternatives, the memory per cell, the model, the decision."""
     from multiscale import fem
     at = next(r for r in rows if r["hexahedra"] == "x".join(map(str, ALTERNATIVES_AT)))
     iters = iterations_per_step()
     table = decision(at, iters)
-    share = next(r["fem_share"] for r in table if r["cores"] == 1000)
+    share = next(r["fem_share"] for r in table if r["cores"] == 1000 and r["fem_time"] == "processor")
+    kept = next(r["fem_share"] for r in table if r["cores"] == 1000 and r["fem_time"].startswith("processor, "))
+    # how much faster than its serial processor time the FEM must get to be SERIAL_SHARE_LIMIT of an
+    # iteration on 1,000 cores
+    dem = next(r["dem_s_per_iteration"] for r in table if r["cores"] == 1000)
+    speedup = at["iteration_cpu_s"] / (dem * SERIAL_SHARE_LIMIT / (1 - SERIAL_SHARE_LIMIT))
+    big = rows[-1]  # the factorisation's processor time against the dofs, between at and the largest
+    exponent = math.log(big["factorisation_cpu_s"] / at["factorisation_cpu_s"]) / math.log(big["dofs"] / at["dofs"])
     per_cell = (rows[-1]["driver_peak_rss_bytes"] - rows[-1]["driver_rss_before_build_bytes"]) / rows[-1]["cells"]
-    out = {"command": ".venv/bin/python -m bench.fem_scale (from the repository root)", "case": CASE,
-           "platens": "rough", "material": "linear_elastic", "dolfinx": ".".join(map(str, fem.DOLFINX_VERSION)),
-           "timing": "median of %d Newton iterations of step 1 after a first one, seconds; this machine's 2 "
-                     "cores, shared with other engineers' runs" % REPEATS,
-           "sizes": [{k: v for k, v in r.items() if k != "alternatives"} for r in rows],
-           "alternatives_at": at["hexahedra"], "alternatives": at["alternatives"],
-           "driver_bytes_per_cell_largest": per_cell,
-           "model": {"dem_step_s": DEM_STEP_S, "dem_steps_per_pass": DEM_STEPS_PER_PASS,
-                     "passes_per_step": PASSES_PER_STEP, "newton_iterations_per_step": iters,
-                     "newton_iterations_from": "docs/paper/summary.json rough (2D paper run)",
-                     "rves": RVES, "steps": STEPS, "serial_share_limit": SERIAL_SHARE_LIMIT},
-           "projection": table, "fem_share_at_1000_cores": share,
-           "decision": "serial" if share < SERIAL_SHARE_LIMIT else "distributed"}
-    os.makedirs(os.path.join(ROOT, "docs", "triaxial"), exist_ok=True)
-    with open(os.path.join(ROOT, "docs", "triaxial", "fem_scale.json"), "w") as f:
+    return {"command": ".venv/bin/python -m bench.fem_scale (from the repository root); --decide redoes the "
+                       "projection from this file's timings (a new DEM_STEP_S)", "case": CASE,
+            "platens": "rough", "material": "linear_elastic", "dolfinx": ".".join(map(str, fem.DOLFINX_VERSION)),
+            "timing": "median of %d Newton iterations of step 1 after a first one, seconds; this machine's 2 "
+                      "cores, shared with other engineers' runs" % REPEATS,
+            "sizes": rows, "alternatives_at": at["hexahedra"], "alternatives": alternatives,
+            "driver_bytes_per_cell_largest": per_cell,
+            "model": {"dem_step_s": DEM_STEP_S, "dem_steps_per_pass": DEM_STEPS_PER_PASS,
+                      "passes_per_step": PASSES_PER_STEP, "newton_iterations_per_step": iters,
+                      "newton_iterations_from": "docs/paper/summary.json rough (2D paper run)",
+                      "rves": RVES, "steps": STEPS, "serial_share_limit": SERIAL_SHARE_LIMIT},
+            "projection": table, "fem_share_at_1000_cores": share,
+            "fem_speedup_for_limit_at_1000_cores": speedup,
+            "factorisation_share_at": {"wall": at["factorisation_s"] / at["iteration_s"],
+                                       "processor": at["factorisation_cpu_s"] / at["iteration_cpu_s"]},
+            "factorisation_exponent_in_dofs": exponent,
+            "alternatives_largest_difference": max(r["relative_difference_from_lu"] for r in alternatives),
+            "fem_share_at_1000_cores_factors_kept": kept,
+            "decision": "serial" if share < SERIAL_SHARE_LIMIT else "distributed"}
+
+
+def main():
+    a = argparse.ArgumentParser()
+    a.add_argument("--one", type=int, nargs=3, help="measure one size in this process (internal)")
+    a.add_argument("--alternatives", action="store_true")
+    a.add_argument("--decide", action="store_true", help="only the projection, from the committed timings")
+    args = a.parse_args()
+    if args.one:
+        return child(*args.one, args.alternatives)
+    if args.decide:
+        with open(OUT) as f:
+            old = json.load(f)
+        rows, alternatives = old["sizes"], old["alternatives"]
+    else:
+        rows = measure_all()
+        alternatives = next(r.pop("alternatives") for r in rows if "alternatives" in r)
+    out = summarise(rows, alternatives)
+    with open(OUT, "w") as f:
         json.dump(out, f, indent=1)
-    with open(os.path.join(ROOT, "docs", "triaxial", "fem_scale.csv"), "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(out["sizes"][0]))
+    with open(OUT.replace(".json", ".csv"), "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()
-        w.writerows(out["sizes"])
-    print(json.dumps(table, indent=1), "\nFEM share at 1,000 cores", round(share, 4), out["decision"])
+        w.writerows(rows)
+    share = round(out["fem_share_at_1000_cores"], 4)
+    print(json.dumps(out["projection"], indent=1), "\nFEM share at 1,000 cores", share, out["decision"])
     return 0
 
 

@@ -25,7 +25,7 @@ log = logging.getLogger("multiscale")
 # copied pages: about 12 times the packing file, measured in 2D at paper size: 613 + 612 MB for 256
 # RVEs of a 381 kB file; a 3D packing's estimate comes from its file in the same way).
 BASE_BYTES, RVE_FILE_FACTOR = 200e6, 12.0
-CELL_BYTES = {2: 50e3, 3: 400e3}
+CELL_BYTES = {2: 50e3, 3: 320e3}
 
 
 def _available_bytes():

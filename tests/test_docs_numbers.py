@@ -464,3 +464,51 @@ def test_adaptivity_tables_are_its_csv_files():
     for r in read_csv(os.path.join(DOCS, "adaptivity", "answers_reduced_rough.csv")):
         check_row(md, r["what"], pct(r, "dem_work_ratio"), pct(r, "active_share_mean"), pct(r, "l2"), pct(r, "peak"),
                   where="answers")
+
+
+def test_triaxial_fem_scale_tables_are_the_benchs_file():
+    md = text("docs/triaxial.md")
+    with open(os.path.join(DOCS, "triaxial", "fem_scale.json")) as f:
+        d = json.load(f)
+    for r in d["sizes"]:
+        values = (r["gauss_points"], r["dofs"], r["residual_s"], r["tangent_s"], r["factorisation_s"], r["solve_s"],
+                  r["iteration_s"], r["iteration_cpu_s"], r["factorisation_cpu_s"], r["driver_peak_rss_bytes"] / 1e6)
+        for cell, value in zip(row(md, r["hexahedra"], 11), values):
+            same_as_shown(cell, value, f"docs/triaxial.md FEM size {r['hexahedra']}")
+    for r in d["alternatives"]:
+        values = (r["setup_s"], r["solve_s"], r["cpu_s"], r["iterations"], r["relative_difference_from_lu"])
+        for cell, value in zip(row(md, r["solver"], 6), values):
+            same_as_shown(cell, value, f"docs/triaxial.md solver {r['solver']}")
+    at = next(r for r in d["sizes"] if r["hexahedra"] == d["alternatives_at"])
+    lu = (at["factorisation_s"], at["solve_s"], at["factorisation_cpu_s"] + at["solve_cpu_s"])
+    for cell, value in zip(row(md, f"LU ({at['lu']})", 6), lu):
+        same_as_shown(cell, value, "docs/triaxial.md solver LU")
+    by = {(p["fem_time"], p["cores"]): p for p in d["projection"]}
+    for cores in (16, 80, 1000):
+        w, c, k = (by[(b, cores)] for b in ("wall", "processor", "processor, tangent and LU factors kept"))
+        values = (w["dem_s_per_iteration"], 100 * w["fem_share"], 100 * c["fem_share"], 100 * k["fem_share"],
+                  w["wall_100_steps_h"], c["wall_100_steps_h"], w["wall_100_steps_dem_only_h"], w["original_wall_h"])
+        for cell, value in zip(row(md, f"{cores} cores", 9), values):
+            same_as_shown(cell, value, f"docs/triaxial.md projection {cores} cores")
+    m = d["model"]
+    check_phrase(md, r"one 3D RVE's DEM step (\S+) ms, (\S+) DEM steps a pass, (\S+) passes a step, (\S+) Newton",
+                 [1e3 * m["dem_step_s"], m["dem_steps_per_pass"], m["passes_per_step"], m["newton_iterations_per_step"]],
+                 "docs/triaxial.md")
+    check_phrase(md, r"FEM's share of an iteration on 1,000 cores is (\S+) %", [100 * d["fem_share_at_1000_cores"]],
+                 "docs/triaxial.md")
+    cell = {r["hexahedra"]: r["driver_bytes_per_cell"] / 1e3 for r in d["sizes"]}
+    check_phrase(md, r"(\S+) kB per hexahedron at 12 × 12 × 24 \((\S+) kB at 8 × 8 × 16",
+                 [cell["12x12x24"], cell["8x8x16"]], "docs/triaxial.md")
+    assert cell["12x12x24"] == pytest.approx(d["driver_bytes_per_cell_largest"] / 1e3)
+    loads = [r["load_average_1min"] for r in d["sizes"]]
+    check_phrase(md, r"load average (\S+) to (\S+) as", [min(loads), max(loads)], "docs/triaxial.md")
+    share = d["factorisation_share_at"]
+    check_phrase(md, r"the factorisation is (\S+) % of the iteration's wall time \((\S+) % of its processor",
+                 [100 * share["wall"], 100 * share["processor"]], "docs/triaxial.md")
+    check_phrase(md, r"dofs to the power (\S+) from", [d["factorisation_exponent_in_dofs"]], "docs/triaxial.md")
+    check_phrase(md, r"get (\S+) × faster than one core", [d["fem_speedup_for_limit_at_1000_cores"]], "docs/triaxial.md")
+    check_phrase(md, r"takes (\S+) to (\S+) h with the serial FEM, against (\S+) h of DEM",
+                 [by[("processor", 1000)]["wall_100_steps_h"], by[("wall", 1000)]["wall_100_steps_h"],
+                  by[("wall", 1000)]["wall_100_steps_dem_only_h"]], "docs/triaxial.md")
+    assert d["alternatives_largest_difference"] < 1e-8  # "every correction within 1e-8 of the LU's"
+    assert d["decision"] == "distributed" and d["fem_share_at_1000_cores"] > d["model"]["serial_share_limit"]

@@ -1,6 +1,7 @@
 """run.check_memory: the estimate before anything starts, from the packing file the case names
 (a 2D packing, and a file standing in for a 3D one: only its size enters), and the one-line
 refusal that gives the figure and the nodes that would hold it."""
+import json
 import os
 
 import pytest
@@ -66,3 +67,11 @@ def test_the_2d_estimate_from_the_packing_file():
     assert fem == run.BASE_BYTES + 512 * run.CELL_BYTES[2]
     assert rves == 2048 * run.RVE_FILE_FACTOR * os.path.getsize(PACKING_2D)
     run.check_memory(case, 512, 4, dim=2, available=1.01 * (fem + rves), hosts=1)
+
+
+def test_the_3d_cell_cost_is_the_benchs_measurement():
+    """CELL_BYTES[3]: the driver's peak over its start per cell at the largest size bench/fem_scale.py
+    measures, rounded up."""
+    with open(os.path.join(ROOT, "docs", "triaxial", "fem_scale.json")) as f:
+        measured = json.load(f)["driver_bytes_per_cell_largest"]
+    assert measured <= run.CELL_BYTES[3] <= 1.1 * measured
