@@ -20,7 +20,7 @@ import sys
 import numpy as np
 
 from bench.common import ROOT, band_input, gauss_points, write_rows
-from multiscale import analysis, report
+from multiscale import analysis, cases, report
 
 TOLERANCES = ("3e-4", "1e-3", "3e-3", "1e-2")
 OUT = os.path.join("docs", "adaptivity")
@@ -105,11 +105,15 @@ def spread(case):
 
 
 def finished(case, tol, reduced=False):
-    """The folder of a finished run: its run folder where it is here, else its committed files; None."""
+    """The folder of a run that reached its target: its run folder where it is here, else its
+    committed files; None."""
     name = f"{'reduced-' if reduced else ''}{case}-{tol}"
-    here = os.path.join(ROOT, run_dir(case, tol, reduced))
-    folder = here if report.finished_runs(((name, here),)) else os.path.join(ROOT, OUT, name)
-    return folder if report.finished_runs(((name, folder),)) else None
+    for folder in (os.path.join(ROOT, run_dir(case, tol, reduced)), os.path.join(ROOT, OUT, name)):
+        if report.finished_runs(((name, folder),)):
+            target = cases.load(os.path.join(folder, "case.toml")).loading.target
+            if analysis.load_curve(folder)[0][-1] >= target - 1e-9:
+                return folder
+    return None
 
 
 def distances(folder, base, files):
@@ -121,6 +125,7 @@ def distances(folder, base, files):
     end = min(curve[0][-1], ref[0][-1])
     s_end = float(np.interp(end, *curve)) / float(np.interp(end, *ref)) - 1
     if os.path.isfile(os.path.join(folder, "gauss.h5")):
+        os.makedirs(os.path.join(ROOT, files), exist_ok=True)
         write_rows(os.path.join(files, "active_share.csv"), [{"step": i + 1, "active_share": round(float(x), 4)}
                                                              for i, x in enumerate(analysis.active_share(folder))])
     with open(os.path.join(ROOT, files, "active_share.csv")) as f:

@@ -240,25 +240,36 @@ def measured_costs(run=None):
             seg["trial_seconds"] / seg["dem_seconds"])
 
 
-def dealt_over_run(cost, n_workers, every=10):
+def dealt_over_run(cost, n_workers, every=10, per_step=False):
     """Each step's worker shares of the cost (steps x workers) under the round-robin deal and
-    under the pool's rebalancing (multiscale.rve: at every checkpoint, by that step's cost)."""
-    from multiscale.workers import better_deal, deal
+    under the pool's rebalancing (multiscale.rve: at every checkpoint, by that step's cost); with
+    per_step also "moved": the fewest packings moved after every step by its cost (the similarity
+    material's rule with material.rebalance, multiscale.adaptive)."""
+    from multiscale.workers import better_deal, deal, fewest_moves
     static = deal(cost.shape[1], n_workers)
     parts, out = static, {"static": [], "balanced": []}
+    held = [set(p.tolist()) for p in static]  # the deal after the moves so far
+    if per_step:
+        out["moved"] = []
     for s, c in enumerate(cost):
         out["static"].append([c[p].sum() for p in static])
         out["balanced"].append([c[p].sum() for p in parts])
         if (s + 1) % every == 0:  # a checkpoint after step s + 1: the pool's rule
             parts = better_deal(c, parts) or parts
+        if per_step:
+            out["moved"].append([c[list(h)].sum() for h in held])
+            for i, a, b in fewest_moves(c, [np.array(sorted(h)) for h in held]):
+                held[a].remove(i)
+                held[b].add(i)
     return {k: np.array(v) for k, v in out.items()}
 
 
-def efficiency(costs, rves, workers, fit, fem, per_message=1, dearer=1.0, seed=1):
+def efficiency(costs, rves, workers, fit, fem, per_message=1, dearer=1.0, seed=1, per_step=False):
     """Modelled step time and efficiency (DEM time / (workers x wall), as measured in runs.csv)
     of a load step, averaged over the paper run's steps, for the round-robin deal ("static") and
     the pool's rebalancing at checkpoints ("balanced"). per_message: workers behind one driver
-    message (a host relay: not built); dearer: every RVE's DEM time times this."""
+    message (a host relay: not built); dearer: every RVE's DEM time times this; per_step: also
+    "moved", the packings moved after every step by its cost."""
     per_trial, iters, t_dem, busy = costs
     rng = np.random.default_rng(seed)
     # each model RVE follows one measured RVE; a random order: where the deal puts the band's
@@ -266,7 +277,7 @@ def efficiency(costs, rves, workers, fit, fem, per_message=1, dearer=1.0, seed=1
     o = fit[0] + fit[1] * math.ceil(workers / per_message)
     dem = (iters * c.sum(axis=1)).sum()
     out = {}
-    for kind, shares in dealt_over_run(c, workers).items():
+    for kind, shares in dealt_over_run(c, workers, per_step=per_step).items():
         wall = (iters * (busy * shares.max(axis=1) + o + fem(rves))).sum()
         out[kind] = (wall / len(iters), dem / (workers * wall))
     # the bound: each step dealt by its own cost (known beforehand), no driver, no FEM
@@ -302,10 +313,12 @@ DEARER = 10.0  # an RVE this many times dearer than the 400-disk one (a 3D packi
 
 
 def model(fit, fem, costs=None):
+    """The model's rows; with costs (another run's: --costs-of) also the packings moved each step."""
+    moved = costs is not None
     costs = costs or measured_costs()
     rows = []
     for rves, workers in PAIRS:
-        e, share = efficiency(costs, rves, workers, fit, fem)
+        e, share = efficiency(costs, rves, workers, fit, fem, per_step=moved)
         relay, _ = efficiency(costs, rves, workers, fit, fem, per_message=PER_HOST)
         dear, _ = efficiency(costs, rves, workers, fit, fem, dearer=DEARER)
         rows.append({"rves": rves, "workers": workers, "rves_per_worker": round(rves / workers, 2),
@@ -315,6 +328,8 @@ def model(fit, fem, costs=None):
                      "orchestration_share_balanced": round(share, 3),
                      "efficiency_balanced_host_relay": round(relay["balanced"][1], 3),
                      f"efficiency_balanced_rve_x{DEARER:g}": round(dear["balanced"][1], 3)})
+        if moved:
+            rows[-1].update(step_s_moved=round(e["moved"][0], 3), efficiency_moved=round(e["moved"][1], 3))
         print("model", rows[-1], flush=True)
     return rows
 

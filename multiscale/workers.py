@@ -76,17 +76,19 @@ def fewest_moves(cost, parts):
     load = np.array([cost[p].sum() for p in parts])
     if len(parts) < 2 or load.max() <= 0:
         return []
-    held = [set(int(i) for i in p) for p in parts]
+    held = [np.sort(np.asarray(p, dtype=np.int64)) for p in parts]
     moves, before = [], load.max()
     while True:
         hi, lo = int(np.argmax(load)), int(np.argmin(load))
         gap = load[hi] - load[lo]
-        fits = sorted(i for i in held[hi] if 0 < cost[i] < gap)
-        if not fits:
+        c = cost[held[hi]]
+        fits = np.flatnonzero((c > 0) & (c < gap))
+        if not fits.size:
             break
-        i = min(fits, key=lambda i: abs(cost[i] - gap / 2))
-        held[hi].remove(i)
-        held[lo].add(i)
+        k = fits[np.argmin(np.abs(c[fits] - gap / 2))]  # the first of equals: the lowest index
+        i = int(held[hi][k])
+        held[hi] = np.delete(held[hi], k)
+        held[lo] = np.insert(held[lo], np.searchsorted(held[lo], i), i)
         load[hi] -= cost[i]
         load[lo] += cost[i]
         moves.append((i, hi, lo))
