@@ -243,6 +243,9 @@ class Recipe:
     # (alpha_r): kr / (ks R1 R2); rolling_friction (eta_r): the moment cap / (min(R1, R2) |fn|)
     rolling_stiffness: float = real(0.0, lo=0, hi=100.0)
     rolling_friction: float = real(0.0, lo=0, hi=1.0)
+    # 2: disks (their z translation blocked, a cylinder's mass of ``thickness``); 3: free spheres
+    # (yade_scripts.dem3d), which have no thickness
+    dim: int = integer(2, lo=2, hi=3)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -270,6 +273,9 @@ def recipe(values):
     if (r.rolling_stiffness > 0) != (r.rolling_friction > 0):
         on, off = ("rolling_stiffness", "rolling_friction")[::1 if r.rolling_stiffness > 0 else -1]
         raise CaseError(f"rve.{off} must be > 0 when rve.{on} is set (rolling resistance takes both), got 0")
+    if r.dim == 3 and values.get("thickness") is not None:
+        raise CaseError("rve.thickness is a 2D parameter (the disks' out-of-plane size); a 3D packing "
+                        "(rve.dim = 3) of spheres has none: leave it out")
     return r
 
 

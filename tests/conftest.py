@@ -15,9 +15,10 @@ import pytest
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
-def prepare(out, particles, seed=1):
+def prepare(out, particles, seed=1, dim=2):
+    extra = ["--dim", "3"] if dim == 3 else []
     subprocess.run([sys.executable, "-m", "yade_scripts.prepare_rve", "--particles", str(particles),
-                    "--seed", str(seed), "--out", str(out)], check=True, cwd=ROOT,
+                    "--seed", str(seed), "--out", str(out)] + extra, check=True, cwd=ROOT,
                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     return str(out)
 
@@ -30,6 +31,12 @@ def rve60(tmp_path_factory):
 @pytest.fixture(scope="session")
 def rve100(tmp_path_factory):
     return prepare(tmp_path_factory.mktemp("rve") / "rve_100.yade.bin", 100)
+
+
+@pytest.fixture(scope="session")
+def rve3d(tmp_path_factory):
+    """A 3D packing of 200 spheres (yade_scripts.dem3d)."""
+    return prepare(tmp_path_factory.mktemp("rve") / "rve3d_200.yade.bin", 200, dim=3)
 
 
 def alive_groups(pgids):

@@ -70,14 +70,21 @@ def test_a_packing_that_is_not_one(tmp_path, capsys, what, packing, message):
 
 
 def test_a_packing_that_is_not_2d(tmp_path, capsys, rve60):
-    free = str(tmp_path / "free_z.yade.bin")  # the same disks, free to move out of the plane
-    code = ("from yade_scripts import dem\nfrom yade_scripts.dem import O\n"
-            f"O.load({rve60!r})\nfor b in O.bodies: b.state.blockedDOFs = ''\nO.save({free!r})\n")
-    subprocess.run([sys.executable, "-c", code], cwd=ROOT, check=True, capture_output=True)
-    code, err = run(capsys, ["run", write(tmp_path, "c.toml", RVE_CASE.format(packing=free)), "--out",
-                             str(tmp_path / "run")])
-    assert code == 2 and "Traceback" not in err and len(err.splitlines()) == 1, err
-    assert "is not a 2D periodic packing of disks" in err and "material.packing" in err, err
+    # the same disks free to move out of the plane are a 3D packing (yade_scripts.dem3d), which a
+    # plane-strain model refuses; some free, some not, or not periodic, they are no packing at all
+    for name, change, message in (
+            ("free_z", "for b in O.bodies: b.state.blockedDOFs = ''",
+             r"material.packing: 3D packings \(strain size 6\) for a model of strain size 3"),
+            ("one_free", "O.bodies[0].state.blockedDOFs = ''", "is not a periodic packing of disks"),
+            ("aperiodic", "O.periodic = False", "is not a periodic packing of disks")):
+        path = str(tmp_path / f"{name}.yade.bin")
+        code = ("from yade_scripts import dem\nfrom yade_scripts.dem import O\n"
+                f"O.load({rve60!r})\n{change}\nO.save({path!r})\n")
+        subprocess.run([sys.executable, "-c", code], cwd=ROOT, check=True, capture_output=True)
+        code, err = run(capsys, ["run", write(tmp_path, f"{name}.toml", RVE_CASE.format(packing=path)), "--out",
+                                 str(tmp_path / f"run_{name}")])
+        assert code == 2 and "Traceback" not in err and len(err.splitlines()) == 1, err
+        assert re.search(message, err) and "material.packing" in err, err
 
 
 def test_output_folders(tmp_path, capsys):

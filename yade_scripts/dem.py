@@ -14,7 +14,7 @@ This is the 2D kernel (disks). What the worker (yade_scripts.rves) uses of it, a
 a 3D kernel (spheres, Mandel vectors of 6) must provide with the same signatures:
 ``packing_dim`` (the loaded scene's dimension, or ValueError saying why it is not a packing of
 the kernel), ``solid_area`` and ``void_ratio(solid)``, ``volume``, ``stress``,
-``stress_and_tangent_yade``, ``contact_arrays`` and ``tangent_eq1``, ``stable_timestep``,
+``stress_and_tangent`` (a trial's answer), ``contact_arrays`` and ``tangent_eq1``, ``stable_timestep``,
 ``apply_strain`` (with ``dem_steps_for``), ``run_steps``, ``unbalanced_force``, ``contact_model``,
 ``fabric_mandel``, ``coordination`` and ``mean_rotation``; stresses, strains and fabrics are
 Mandel vectors of ``multiscale.tensors.mandel_size(dim)`` components.
@@ -200,6 +200,13 @@ def stress_and_tangent_yade():
     """YADE's utils.getStressAndTangent converted to Mandel (stress (3,), tangent (3,3))."""
     s, t = utils.getStressAndTangent(volume(), True)
     return sym_to_mandel(s), voigt6_to_mandel(t, dim=DIM)
+
+
+def stress_and_tangent():
+    """A trial's answer: the Love stress and YADE's tangent, which in 2D is eq. (1) once the
+    contacts carry shear (tests/test_rve_tangent.py). The 3D kernel answers with eq. (1) itself:
+    YADE's 3D tangent keeps k_t along the shear force only (yade_scripts.dem3d)."""
+    return stress_and_tangent_yade()
 
 
 def contact_arrays():

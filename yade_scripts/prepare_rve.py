@@ -11,7 +11,12 @@ dem.rolling_material and the engines carry YADE's moment law; the rolling
 strength, like friction, is switched on only after the consolidation. Off (the
 default), the recipe, its packings' numbers and their metadata are those without the option.
 
+With dim = 3 the cloud is of free spheres in a periodic box (yade_scripts.dem3d), consolidated
+in all three directions; the recipe is otherwise the same. The 2D recipe (dim = 2, the default)
+and its metadata are those from before the option.
+
     python -m yade_scripts.prepare_rve --particles 400 --seed 1 --out rve/rve_400.yade.bin
+    python -m yade_scripts.prepare_rve --dim 3 --particles 1000 --seed 1 --out rve/rve3d_1000.yade.bin
 """
 import argparse
 import dataclasses
@@ -23,8 +28,10 @@ import time
 import tomllib
 
 from multiscale import cases
-from yade_scripts import dem
+from yade_scripts import dem, dem3d
 from yade_scripts.dem import O, Matrix3, Vector3
+
+LOOSE_SOLID_FRACTION_3D = 0.3  # the initial sphere cloud (makeCloud places spheres up to about 0.35)
 
 def validate(params):
     """Return a complete, checked parameter dict (multiscale.cases.Recipe is the one definition
@@ -34,7 +41,21 @@ def validate(params):
         # the plain recipe's metadata (saved inside the packing too) stays what it was before the
         # option existed, so its packings stay the same in every number
         del p["rolling_stiffness"], p["rolling_friction"]
+    if p["dim"] == 2:
+        del p["dim"]  # likewise: the 2D metadata stays what it was before the 3D recipe
+    else:
+        del p["thickness"]  # spheres have none (cases.recipe refuses one given)
     return p
+
+
+def dim(p):
+    """The (validated) recipe p's dimension."""
+    return p.get("dim", 2)
+
+
+def kernel(p):
+    """The DEM kernel of the recipe p's packings."""
+    return dem3d if dim(p) == 3 else dem
 
 
 def rolling(p):
@@ -43,9 +64,11 @@ def rolling(p):
 
 
 def build_cloud(p):
-    """A fresh scene with a loose periodic cloud of disks and the RVE engines."""
+    """A fresh scene with a loose periodic cloud of disks (or spheres) and the RVE engines."""
     from yade import pack
 
+    if dim(p) == 3:
+        return build_cloud_3d(p)
     O.reset()
     O.periodic = True
     r_mean = 0.5 * (p["radius_min"] + p["radius_max"])
@@ -70,6 +93,28 @@ def build_cloud(p):
     O.dt = p["timestep_factor"] * dem.utils.PWaveTimeStep()
 
 
+def build_cloud_3d(p):
+    """A fresh scene with a loose periodic cloud of spheres (YADE's mass and inertia from the
+    density) at LOOSE_SOLID_FRACTION_3D."""
+    from yade import pack
+
+    O.reset()
+    O.periodic = True
+    r_mean = 0.5 * (p["radius_min"] + p["radius_max"])
+    fuzz = (p["radius_max"] - p["radius_min"]) / (2 * r_mean)
+    mean_cube = (p["radius_max"] ** 4 - p["radius_min"] ** 4) / (4 * (p["radius_max"] - p["radius_min"]))
+    side = (p["particles"] * 4.0 / 3.0 * math.pi * mean_cube / LOOSE_SOLID_FRACTION_3D) ** (1.0 / 3.0)
+    O.materials.append(_material(p, 0.0))
+    sp = pack.SpherePack()
+    n = sp.makeCloud(minCorner=(0, 0, 0), maxCorner=(side, side, side), rMean=r_mean, rRelFuzz=fuzz,
+                     num=p["particles"], periodic=True, seed=p["seed"])
+    if n != p["particles"]:
+        raise RuntimeError(f"could place only {n} of {p['particles']} spheres in the initial cloud")
+    sp.toSimulation()
+    O.cell.hSize = Matrix3(side, 0, 0, 0, side, 0, 0, 0, side)
+    O.dt = p["timestep_factor"] * dem.utils.PWaveTimeStep()
+
+
 def _material(p, friction):
     if rolling(p):
         # no rolling strength while consolidating, as no friction: the moment cap is 0, so the
@@ -82,26 +127,28 @@ def _material(p, friction):
 
 def consolidate(p, log=print):
     """Frictionless isotropic consolidation to p['pressure']; returns steps run."""
+    d, k = dim(p), kernel(p)
     ctrl = dem.yade.wrapper.PeriTriaxController(
-        dynCell=True, goal=Vector3(-p["pressure"], -p["pressure"], 0), stressMask=3,
-        relStressTol=p["consolidation_tolerance"], maxUnbalanced=p["unbalanced_tolerance"],
-        maxStrainRate=Vector3(0.5, 0.5, 0.0), label="consolidation")
+        dynCell=True, goal=Vector3(-p["pressure"], -p["pressure"], -p["pressure"] if d == 3 else 0),
+        stressMask=7 if d == 3 else 3, relStressTol=p["consolidation_tolerance"],
+        maxUnbalanced=p["unbalanced_tolerance"], maxStrainRate=Vector3(0.5, 0.5, 0.5 if d == 3 else 0.0),
+        label="consolidation")
     O.engines = dem.engines(p["damping"], rolling(p))[:3] + [ctrl] + dem.engines(p["damping"], rolling(p))[3:]
     steps, chunk, t0 = 0, 500, time.time()
     while True:
         dem.run_steps(chunk)
         steps += chunk
-        s = dem.stress()
+        s = k.stress()
         unb = dem.utils.unbalancedForce()
-        err = max(abs(s[0] + p["pressure"]), abs(s[1] + p["pressure"])) / p["pressure"]
+        err = max(abs(s[i] + p["pressure"]) for i in range(d)) / p["pressure"]
         if steps % 10000 == 0:
-            log(f"  consolidation step {steps}: sxx={s[0]:.4g} syy={s[1]:.4g} e={dem.void_ratio():.4f} "
+            log(f"  consolidation step {steps}: sxx={s[0]:.4g} syy={s[1]:.4g} e={k.void_ratio():.4f} "
                 f"unbalanced={unb:.3g} ({time.time() - t0:.0f} s)")
         if err < p["consolidation_tolerance"] and unb < p["unbalanced_tolerance"]:
             break
         # a blow-up leaves tension, NaN stresses or a huge unbalanced force; a ratio of NaN alone
         # only says that no contact exists yet (a loose cloud with a small time step)
-        if steps > 20000 and (not all(map(math.isfinite, s[:2])) or max(s[0], s[1]) > 0 or unb > 10):
+        if steps > 20000 and (not all(map(math.isfinite, s[:d])) or max(s[:d]) > 0 or unb > 10):
             raise RuntimeError(f"consolidation is numerically unstable at step {steps} (stress {s}, unbalanced "
                                f"{unb:.3g}): the DEM time step {O.dt:.3g} s is too large; lower timestep_factor "
                                f"(now {p['timestep_factor']})")
@@ -147,12 +194,13 @@ def rolling_timestep_factor():
 
 
 def summary(p, steps, seconds):
-    coord, nc = dem.coordination()
-    s = dem.stress()
+    k = kernel(p)
+    coord, nc = k.coordination()
+    s = k.stress()
     return {
         "parameters": p,
-        "void_ratio": dem.void_ratio(),
-        "mean_stress": 0.5 * (s[0] + s[1]),
+        "void_ratio": k.void_ratio(),
+        "mean_stress": 0.5 * (s[0] + s[1]) if dim(p) == 2 else (s[0] + s[1] + s[2]) / 3.0,
         "stress_mandel": s.tolist(),
         "coordination": coord,
         "contacts": nc,
@@ -215,7 +263,7 @@ def main(argv=None):
     except RuntimeError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
-    print(f"RVE saved to {a.out}: {meta['parameters']['particles']} disks, e0={meta['void_ratio']:.4f}, "
+    print(f"RVE saved to {a.out}: {meta['parameters']['particles']} {'spheres' if dim(meta['parameters']) == 3 else 'disks'}, e0={meta['void_ratio']:.4f}, "
           f"p0={-meta['mean_stress']:.4g} Pa, coordination={meta['coordination']:.3f}, "
           f"contacts={meta['contacts']}, {meta['consolidation_steps']} steps, {meta['seconds']:.1f} s, YADE {meta['yade_version']}")
     return 0

@@ -12,11 +12,13 @@ a function in one and hands its reply back. So the set is usable in-process too:
     head, out, stepped = rves.trial(np.tile([0.0, -1e-3, 0.0], (2, 1)))
 
 Arrays are Mandel vectors of size mandel_size(dim) ((m, n) stresses, (m, n, n) tangents),
-compression negative; dim comes from the packings the kernel loaded.
+compression negative; dim comes from the packings loaded, and with it the DEM kernel that steps
+them (yade_scripts.dem for disks, yade_scripts.dem3d for spheres: ``kernel_of_scene``).
 """
 # yade_scripts.dem comes first: it pins the thread counts before numpy loads
 from yade_scripts import dem  # isort: skip
 from yade_scripts.dem import O  # isort: skip
+from yade_scripts import dem3d  # isort: skip
 
 import dataclasses
 import os
@@ -52,6 +54,14 @@ class Stepping:
     refresh: str = "trial"
 
 
+def kernel_of_scene():
+    """The DEM kernel of the loaded scene: the 2D one when every body has its z translation
+    blocked (disks), else the 3D one; its packing_dim says whether the scene is a packing at all."""
+    if len(O.bodies) and all("z" in b.state.blockedDOFs for b in O.bodies):
+        return dem
+    return dem3d
+
+
 class RveSet:
     """The RVEs of one worker: load, trial, state, save."""
 
@@ -60,6 +70,7 @@ class RveSet:
         self.solid = []           # ... and its solid area (the radii never change)
         self.dim = np.zeros(0, dtype=np.int64)  # ... and its packing's dimension
         self.size = 0             # Mandel components of a strain (all RVEs have one dimension)
+        self.kernel = dem         # the DEM kernel of that dimension
         self.stepping = Stepping()
         self.run_in_copy = run_in_copy
 
@@ -76,35 +87,37 @@ class RveSet:
         if self.scenes:  # a new deal or a checkpoint's packings go to new workers
             raise RequestError(f"load: this worker already holds {len(self.scenes)} RVEs (a worker loads once)")
         scenes = [O.addScene() for _ in paths]
-        stress, tangent, dt, dt_limit, solid, dim = [], [], [], [], [], []
+        stress, tangent, dt, dt_limit, solid, dim, kernels = [], [], [], [], [], [], []
         for idx, p in zip(scenes, paths):
             O.switchToScene(idx)
             try:
                 O.load(p)
             except Exception as exc:  # YADE's own words are C++ internals (basic_string::...)
                 raise RequestError(f"load: {p} is not a YADE packing ({type(exc).__name__}: {exc})") from None
+            kern = kernel_of_scene()
             try:
-                dim.append(dem.packing_dim())
+                dim.append(kern.packing_dim())
                 # the scene steps with the engines saved in it (nothing here sets O.engines): a
                 # rolling packing keeps its moment law; refuse one whose law and disks disagree
-                dem.contact_model()
+                kern.contact_model()
             except ValueError as exc:
                 raise RequestError(f"load: {p} {exc}") from None
-            solid.append(dem.solid_area())
+            kernels.append(kern)
+            solid.append(kern.solid_area())
             if own:
                 continue
             dt.append(O.dt)
-            dt_limit.append(dem.stable_timestep())
+            dt_limit.append(kern.stable_timestep())
             # Right after a frictionless consolidation no contact carries shear force,
             # and YADE's getStressAndTangent then leaves out every k_t term; eq. (1)
             # itself has them, so the committed tangent at load comes from eq. (1).
-            c = dem.contact_arrays()
-            stress.append(dem.stress())
-            tangent.append(dem.tangent_eq1(c, dem.volume()))
+            c = kern.contact_arrays()
+            stress.append(kern.stress())
+            tangent.append(kern.tangent_eq1(c, kern.volume()))
         if len(set(dim)) > 1:
             raise RequestError(f"load: the packings mix dimensions {sorted(set(dim))} (one worker, one dimension)")
         self.scenes, self.solid, self.stepping = scenes, solid, stepping
-        self.dim, self.size = np.array(dim, dtype=np.int64), mandel_size(dim[0])
+        self.dim, self.size, self.kernel = np.array(dim, dtype=np.int64), mandel_size(dim[0]), kernels[0]
         if own:
             return {"dim": self.dim}
         return {"dim": self.dim, "stress": np.array(stress), "tangent": np.array(tangent),
@@ -120,14 +133,15 @@ class RveSet:
         relax while it is out of equilibrium. Returns (DEM steps, unbalanced-force ratio)."""
         s = self.stepping
         O.switchToScene(self.scenes[j])
-        n = dem.apply_strain(de, s.k if rate is None else float(rate), s.min_steps)
+        kern = self.kernel
+        n = kern.apply_strain(de, s.k if rate is None else float(rate), s.min_steps)
         # a rearrangement inside the RVE (a force chain buckling) can leave it out of
         # equilibrium: relax at zero strain rate, in chunks, only while it stays so
-        extra, unb = 0, dem.unbalanced_force()
+        extra, unb = 0, kern.unbalanced_force()
         while extra < s.max_relax and unb > s.max_unbalanced:
-            dem.run_steps(RELAX_CHUNK)
+            kern.run_steps(RELAX_CHUNK)
             extra += RELAX_CHUNK
-            unb = dem.unbalanced_force()
+            unb = kern.unbalanced_force()
         return n + extra, unb
 
     def trial(self, de, previous=None, direction=None, active=None, tangent=None, rate=None):
@@ -159,7 +173,7 @@ class RveSet:
             t = time.perf_counter()
             out["dem_steps"][j], out["unbalanced"][j] = self._step(j, de[j], None if rate is None else rate[j])
             dem_time += time.perf_counter() - t
-            out["stress"][j], out["tangent"][j] = dem.stress_and_tangent_yade()
+            out["stress"][j], out["tangent"][j] = self.kernel.stress_and_tangent()
             out["contacts"][j] = O.interactions.countReal()
         if tangent is not None:
             out["tangent"][:] = tangent
@@ -176,12 +190,13 @@ class RveSet:
         m = len(self.scenes)
         out = {"void_ratio": np.empty(m), "coordination": np.empty(m), "fabric": np.empty((m, self.size)),
                "rotation": np.empty(m), "contacts": np.empty(m, dtype=np.int64)}
+        kern = self.kernel
         for j, idx in enumerate(self.scenes):
             O.switchToScene(idx)
-            out["void_ratio"][j] = dem.void_ratio(self.solid[j])
-            out["coordination"][j], out["contacts"][j] = dem.coordination()
-            out["fabric"][j] = dem.fabric_mandel()
-            out["rotation"][j] = dem.mean_rotation()
+            out["void_ratio"][j] = kern.void_ratio(self.solid[j])
+            out["coordination"][j], out["contacts"][j] = kern.coordination()
+            out["fabric"][j] = kern.fabric_mandel()
+            out["rotation"][j] = kern.mean_rotation()
         return out
 
     def save(self, items):
@@ -201,15 +216,15 @@ class RveSet:
 def _probe(rve_set, rves, c, sign):
     """The stresses of the given RVEs after a probe along Mandel component c (None: no probe),
     signed by ``sign``: the body of one probe run, in a copy of the trial state."""
-    s, size = rve_set.stepping, rve_set.size
+    s, size, kern = rve_set.stepping, rve_set.size, rve_set.kernel
     probed = np.empty((len(rves), size))
     for i, j in enumerate(rves):
         O.switchToScene(rve_set.scenes[j])
         d = np.zeros(size)
         if c is not None:
             d[c] = sign[i, c] * s.probe
-        n = dem.apply_strain(d, s.k, s.min_steps, steps=dem.dem_steps_for(np.full(size, s.probe), s.k, s.min_steps))
-        probed[i] = dem.stress()
+        n = kern.apply_strain(d, s.k, s.min_steps, steps=kern.dem_steps_for(np.full(size, s.probe), s.k, s.min_steps))
+        probed[i] = kern.stress()
     return {"steps": n}, {"stress": probed}
 
 
