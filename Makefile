@@ -11,7 +11,7 @@ WORKERS ?= 0
 SEEDS ?= 1 2 3 4 5
 PARTICLES ?= 100
 
-.PHONY: setup test fuzz demo rve rve-seeds rve-biaxial rve-rolling bench-rve stability biaxial-smooth biaxial-rough paper figures \
+.PHONY: setup test fuzz demo rve rve3d rve3d-study rve-seeds rve-biaxial rve-rolling bench-rve stability biaxial-smooth biaxial-rough paper figures \
         speed-accuracy meshes footing footing-elastic footing-fidelity oedometer heterogeneous test-debian13 netns-up netns-down test-netns bench-scale \
         slurm-up slurm-down test-slurm clean
 
@@ -44,6 +44,18 @@ rve/rve_%_rolling.yade.bin: cases/rve_rolling.toml | setup
 	$(PY) -m yade_scripts.prepare_rve --config $< --particles $* --seed $(SEED) --out $@
 
 rve: rve/rve_400.yade.bin
+
+# 3D RVEs (docs/rve3d.md): rve/rve3d_N.yade.bin holds N spheres (the recipe with dim = 3); the size
+# study (bench/rve3d.py, make rve3d-study) chose RVE3D spheres
+RVE3D ?= 1000
+rve/rve3d_%.yade.bin: | setup
+	$(PY) -m yade_scripts.prepare_rve --dim 3 --particles $* --seed $(SEED) --out $@
+
+rve3d: rve/rve3d_$(RVE3D).yade.bin
+
+# the sphere-count study, the triaxial test at a second pressure and the 3D/2D cost -> docs/rve3d/
+rve3d-study: rve/rve_400.yade.bin
+	$(PY) -m bench.rve3d
 
 rve-seeds: | setup
 	for s in $(SEEDS); do [ -f rve/rve_$(PARTICLES)_s$$s.yade.bin ] || \

@@ -76,7 +76,7 @@ def test_a_packing_that_is_not_2d(tmp_path, capsys, rve60):
             ("free_z", "for b in O.bodies: b.state.blockedDOFs = ''",
              r"material.packing: 3D packings \(strain size 6\) for a model of strain size 3"),
             ("one_free", "O.bodies[0].state.blockedDOFs = ''", "is not a periodic packing of disks"),
-            ("aperiodic", "O.periodic = False", "is not a periodic packing of disks")):
+            ("aperiodic", "O.periodic = False", "is not a 2D periodic packing of disks")):
         path = str(tmp_path / f"{name}.yade.bin")
         code = ("from yade_scripts import dem\nfrom yade_scripts.dem import O\n"
                 f"O.load({rve60!r})\n{change}\nO.save({path!r})\n")

@@ -173,3 +173,20 @@ def test_a_3d_trial_that_tears_an_rve_is_a_trial_error_and_the_state_survives(rv
         s1, t1 = pool.evaluate(np.tile(STEP3, (2, 1)))
         np.testing.assert_array_equal(s1, s0)
         assert t1.shape == (2, 6, 6) and pool.diagnostics["dem_steps"].tolist() == [101 + 7 * 3] * 2
+
+
+@in_fresh_process
+def test_the_triaxial_test_holds_both_lateral_stresses_and_summarizes_its_curve(rve3d, tmp_path):
+    from yade_scripts import triaxial_test
+    path, s = triaxial_test.run(rve3d, str(tmp_path), target=0.005, confining=1e5, every=0.001, log=lambda m: None)
+    rows = np.loadtxt(path, delimiter=",", skiprows=1)
+    assert rows.shape == (6, len(triaxial_test.COLUMNS)) and rows[-1, 0] >= 0.005
+    # sigma2 = sigma3 = confining within the control's tolerance after every recorded increment
+    np.testing.assert_allclose(rows[1:, 2:4], -1e5, rtol=triaxial_test.LATERAL_TOLERANCE)
+    assert np.all(np.diff(rows[:, 1]) < 0)  # loading: the axial stress grows in compression
+    again = triaxial_test.summarize(rows, 0.001)
+    assert all(s[k] == v for k, v in again.items())
+    phi = np.degrees(np.arcsin((-rows[:, 1] + rows[:, 2:4].mean(axis=1)) / (-rows[:, 1] - rows[:, 2:4].mean(axis=1))))
+    assert s["phi_peak_deg"] == pytest.approx(phi.max(), rel=1e-12) and 0 < s["phi_peak_deg"] < 45
+    with pytest.raises(cases.CaseError, match="element_test.confining must be > 0"):
+        triaxial_test.run(rve3d, str(tmp_path), confining=-1.0)

@@ -31,7 +31,7 @@ from multiscale import cases
 from yade_scripts import dem, dem3d
 from yade_scripts.dem import O, Matrix3, Vector3
 
-LOOSE_SOLID_FRACTION_3D = 0.3  # the initial sphere cloud (makeCloud places spheres up to about 0.35)
+LOOSE_SOLID_FRACTION_3D = 0.38  # the initial sphere cloud (makeCloud fails to place them above about 0.42)
 
 def validate(params):
     """Return a complete, checked parameter dict (multiscale.cases.Recipe is the one definition
