@@ -180,7 +180,8 @@ def test_the_triaxial_test_holds_both_lateral_stresses_and_summarizes_its_curve(
     from yade_scripts import triaxial_test
     path, s = triaxial_test.run(rve3d, str(tmp_path), target=0.005, confining=1e5, every=0.001, log=lambda m: None)
     rows = np.loadtxt(path, delimiter=",", skiprows=1)
-    assert rows.shape == (6, len(triaxial_test.COLUMNS)) and rows[-1, 0] >= 0.005
+    # the axial strain recorded is 1 - h/h0 = 1 - exp(-sum of the increments): 0.005 is passed at the 6th
+    assert rows.shape == (7, len(triaxial_test.COLUMNS)) and rows[-2, 0] < 0.005 <= rows[-1, 0]
     # sigma2 = sigma3 = confining within the control's tolerance after every recorded increment
     np.testing.assert_allclose(rows[1:, 2:4], -1e5, rtol=triaxial_test.LATERAL_TOLERANCE)
     assert np.all(np.diff(rows[:, 1]) < 0)  # loading: the axial stress grows in compression
@@ -190,3 +191,11 @@ def test_the_triaxial_test_holds_both_lateral_stresses_and_summarizes_its_curve(
     assert s["phi_peak_deg"] == pytest.approx(phi.max(), rel=1e-12) and 0 < s["phi_peak_deg"] < 45
     with pytest.raises(cases.CaseError, match="element_test.confining must be > 0"):
         triaxial_test.run(rve3d, str(tmp_path), confining=-1.0)
+
+
+def test_a_3d_rve_out_of_equilibrium_relaxes_then_is_refused(rve3d):
+    from multiscale.material import MaterialError
+    with checked_rve_material(rve3d, 1, workers=1, max_unbalanced=1e-9, max_relax_steps=20) as pool:
+        with pytest.raises(MaterialError, match=r"not quasi-static .* 121 DEM steps, relaxation included"):
+            pool.evaluate(STEP3[None])
+        assert pool.diagnostics["unbalanced"][0] > 1e-9

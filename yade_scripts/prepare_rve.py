@@ -31,6 +31,10 @@ from multiscale import cases
 from yade_scripts import dem, dem3d
 from yade_scripts.dem import O, Matrix3, Vector3
 
+# the 3D cloud's largest strain rate while consolidating (1/s; 2D: 0.5): the frictionless cloud's
+# compression from 0.38 to about 0.65 solid fraction is most of the steps, and at 0.5 /s a
+# 500-sphere cloud took 77,000 steps (docs/rve3d.md compares the two rates' packings)
+RATE_3D = 2.0
 LOOSE_SOLID_FRACTION_3D = 0.38  # the initial sphere cloud (makeCloud fails to place them above about 0.42)
 
 def validate(params):
@@ -131,7 +135,7 @@ def consolidate(p, log=print):
     ctrl = dem.yade.wrapper.PeriTriaxController(
         dynCell=True, goal=Vector3(-p["pressure"], -p["pressure"], -p["pressure"] if d == 3 else 0),
         stressMask=7 if d == 3 else 3, relStressTol=p["consolidation_tolerance"],
-        maxUnbalanced=p["unbalanced_tolerance"], maxStrainRate=Vector3(0.5, 0.5, 0.5 if d == 3 else 0.0),
+        maxUnbalanced=p["unbalanced_tolerance"], maxStrainRate=Vector3(*([RATE_3D] * 3 if d == 3 else [0.5, 0.5, 0.0])),
         label="consolidation")
     O.engines = dem.engines(p["damping"], rolling(p))[:3] + [ctrl] + dem.engines(p["damping"], rolling(p))[3:]
     steps, chunk, t0 = 0, 500, time.time()
