@@ -45,9 +45,17 @@ def job(n, seed, pressure, target=0.1):
     packing = packing_path(n, seed, pressure)
     test_dir = packing.replace(".yade.bin", "_triaxial")
     py = [sys.executable, "-m"]
+    failed = packing + ".failed"  # a recipe that did not consolidate: recorded, not retried
+    if os.path.exists(failed):
+        return {"particles": n, "seed": seed, "pressure": pressure, "failed": open(failed).read().strip()}
     if not os.path.exists(packing + ".json"):
-        subprocess.run(py + ["yade_scripts.prepare_rve", "--dim", "3", "--particles", str(n), "--seed", str(seed),
-                             "--pressure", repr(pressure), "--out", packing], check=True, stdout=subprocess.DEVNULL)
+        r = subprocess.run(py + ["yade_scripts.prepare_rve", "--dim", "3", "--particles", str(n), "--seed", str(seed),
+                                 "--pressure", repr(pressure), "--out", packing], stdout=subprocess.DEVNULL,
+                           stderr=subprocess.PIPE, text=True)
+        if r.returncode != 0:
+            with open(failed, "w") as f:
+                f.write(r.stderr.strip().splitlines()[-1] if r.stderr.strip() else f"exit {r.returncode}")
+            return job(n, seed, pressure, target)
     if not os.path.exists(os.path.join(test_dir, "triaxial_test.json")):
         subprocess.run(py + ["yade_scripts.triaxial_test", "--packing", packing, "--out", test_dir,
                              "--confining", repr(pressure), "--target", repr(target)], check=True, stdout=subprocess.DEVNULL)
@@ -112,6 +120,21 @@ print(json.dumps(out))
             "load_average_before": os.getloadavg()[0], "cores": os.cpu_count(), "python": platform.python_version()}
 
 
+def reference_2d(folder="docs/rve-biaxial"):
+    """The 2D element test's measures as the triaxial test takes them (its curve, its packing's
+    metadata): phi from sigma_1 and sigma_3, phi_cs over the same last CRITICAL_WINDOW."""
+    from yade_scripts.triaxial_test import CRITICAL_WINDOW
+    a = np.loadtxt(os.path.join(folder, "element_test.csv"), delimiter=",", skiprows=1)
+    phi = np.degrees(np.arcsin((a[:, 2] - a[:, 1]) / (-a[:, 1] - a[:, 2])))
+    meta = json.load(open(os.path.join(folder, "rve_400_metadata.json")))
+    test = json.load(open(os.path.join(folder, "element_test.json")))
+    return {"source": folder, "particles": meta["parameters"]["particles"], "void_ratio_0": meta["void_ratio"],
+            "coordination_0": meta["coordination"], "dt": meta["dt"], "phi_peak_deg": float(phi.max()),
+            "axial_strain_at_peak": float(a[np.argmax(phi), 0]),
+            "phi_cs_deg": float(phi[a[:, 0] >= a[-1, 0] - CRITICAL_WINDOW - 1e-12].mean()),
+            "psi_max_deg": test["max_dilatancy_angle_deg"]}
+
+
 def figure(rows, chosen, path):
     import matplotlib
     matplotlib.use("Agg")
@@ -165,7 +188,9 @@ def main(argv=None):
     os.makedirs(OUT, exist_ok=True)
     os.makedirs(WORK, exist_ok=True)
     specs = [(n, s, 1e5) for n in sorted(a.sizes, reverse=True) for s in range(1, a.seeds + 1)]
-    rows = sorted(run_jobs(specs, a.jobs, a.target), key=lambda r: (r["particles"], r["seed"]))
+    done = run_jobs(specs, a.jobs, a.target)
+    failed = [r for r in done if "failed" in r]
+    rows = sorted((r for r in done if "failed" not in r), key=lambda r: (r["particles"], r["seed"]))
     write_csv(os.path.join(OUT, "size_study.csv"), rows)
     chosen, band, stats = choose_size(rows)
     other = run_jobs([(chosen, 1, a.pressure)], 1, a.target)
@@ -173,7 +198,8 @@ def main(argv=None):
     cost = cost_per_step(a.packing_2d, packing_path(1000 if 1000 in a.sizes else chosen, 1, 1e5), a.cost_steps, 5)
     summary = {"chosen_particles": chosen, "rule": "smallest size whose seeds' mean phi_peak and phi_cs lie within "
                "the range of the largest size's seeds", "largest_range": band,
-               "per_size": {str(n): v for n, v in stats.items()}, "pressure_test": other[0]}
+               "per_size": {str(n): v for n, v in stats.items()}, "pressure_test": other[0], "failed": failed,
+               "reference_2d": reference_2d()}
     with open(os.path.join(OUT, "summary.json"), "w") as f:
         json.dump(summary, f, indent=2)
     with open(os.path.join(OUT, "cost.json"), "w") as f:

@@ -404,3 +404,26 @@ def test_results_pages_are_short_and_name_no_commit(page):
     # a commit hash on its own (a folder named after the commit it ran on, `paper/*-a037625/`, is a file name)
     hashes = [h for h in re.findall(r"(?<![\w\-/*.])[0-9a-f]{7,40}(?![\w])", md) if re.search(r"[a-f]", h) and re.search(r"\d", h)]
     assert not hashes, f"{page} names commits: {hashes}"
+
+
+def test_rve3d_tables_are_the_size_study_pressure_and_cost_files():
+    md = text("docs/rve3d.md")
+    summary = json.load(open(os.path.join(DOCS, "rve3d", "summary.json")))
+    for n, s in summary["per_size"].items():
+        check_row(md, n, [s["seeds"]], [s["void_ratio_0"]["mean"]], [s["coordination_0"]["mean"]],
+                  [s["phi_peak_deg"]["mean"]], [s["phi_peak_deg"]["spread"]], [s["phi_cs_deg"]["mean"]],
+                  [s["phi_cs_deg"]["spread"]], [100 * s["axial_strain_at_peak"]["mean"]], [s["psi_max_deg"]["mean"]],
+                  where="rve3d.md")
+    for r in read_csv(os.path.join(DOCS, "rve3d", "pressure.csv")):
+        check_row(md, f"{float(r['pressure']) / 1e3:g} kPa", [float(r["void_ratio_0"])], [float(r["phi_peak_deg"])],
+                  [100 * float(r["axial_strain_at_peak"])], [float(r["phi_cs_deg"])], [float(r["psi_max_deg"])],
+                  where="rve3d.md")
+    chosen, ref = summary["per_size"][str(summary["chosen_particles"])], summary["reference_2d"]
+    for label, key, scale in (("e₀", "void_ratio_0", 1), ("coordination at 100 kPa", "coordination_0", 1),
+                              ("φ_peak", "phi_peak_deg", 1), ("ε_axial at peak", "axial_strain_at_peak", 100),
+                              ("φ at 8–10 %", "phi_cs_deg", 1), ("ψ_max", "psi_max_deg", 1)):
+        check_row(md, label, [scale * chosen[key]["mean"]], [scale * ref[key]], where="rve3d.md")
+    cost = json.load(open(os.path.join(DOCS, "rve3d", "cost.json")))
+    check_row(md, "cost per DEM step", [1e3 * cost["seconds_per_step_2d"]], [1e3 * cost["seconds_per_step_3d"]],
+              [cost["ratio_3d_2d"]], where="rve3d.md")
+    assert f"**{summary['chosen_particles']} spheres**" in md

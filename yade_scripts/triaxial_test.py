@@ -5,8 +5,10 @@ Axial (y) compression in increments of every/10, each applied over
 ceil(dem_steps_per_strain * |increment|) DEM steps like a FEM trial; the two lateral (x, z)
 increments of each are chosen with the RVE's tangent so that both lateral stresses return to
 ``confining`` (sigma2 = sigma3, drained), and followed by up to three purely lateral corrections
-while either is more than 0.5 % off. The parameters are those of the biaxial element test
-(cases.ElementTest, the one validator).
+while either is more than 0.5 % off. The corrections use YADE's elastic tangent, which a
+yielding packing is softer than: they leave the lateral stresses up to a few per cent above
+``confining`` (the recorded rows hold the stresses reached, which the friction angles use). The
+parameters are those of the biaxial element test (cases.ElementTest, the one validator).
 
     python -m yade_scripts.triaxial_test --packing rve/rve3d_1000.yade.bin --out runs/rve3d-triaxial
 """
