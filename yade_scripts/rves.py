@@ -239,11 +239,11 @@ class RveSet:
                 O.switchToScene(self.scenes[j])
                 try:
                     O.load(path)
-                    if dem.packing_dim() != self.dim[j]:
-                        raise ValueError(f"a {dem.packing_dim()}D packing for a {self.dim[j]}D RVE")
+                    if kernel_of_scene() is not self.kernel or self.kernel.packing_dim() != self.dim[j]:
+                        raise ValueError(f"not a {self.dim[j]}D packing")
                 except Exception as exc:
                     raise RequestError(f"import: RVE {j}: not a packing of this run ({type(exc).__name__}: {exc})") from None
-                self.solid[j] = dem.solid_area()
+                self.solid[j] = self.kernel.solid_area()
         return len(blobs)
 
 
