@@ -45,6 +45,7 @@ class MixedFidelity(Material):
     timing = property(lambda self: self.rve.timing)
     n_workers = property(lambda self: self.rve.n_workers)
     procs = property(lambda self: self.rve.procs)
+    loose_note = property(lambda self: self.rve.loose_note)
 
     def evaluate(self, dstrain):
         de = check_strain_increment(dstrain, self.n_points, self.strain_size)
@@ -54,7 +55,7 @@ class MixedFidelity(Material):
         cheap = ~self._dem
         cat["stress"][cheap] = guess[cheap]
         cat["tangent"][cheap] = self.secant[cheap, None, None] * self.rve_tangent[cheap]
-        self.rve.accept(cat, de)
+        self.rve.accept(cat)
         return cat["stress"].copy(), cat["tangent"].copy()
 
     def _select(self, de):

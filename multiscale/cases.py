@@ -90,6 +90,14 @@ class Material:
     max_unbalanced: float = real(0.02, lo=0, lo_open=True)
     # extra DEM steps (zero strain rate) an RVE above max_unbalanced may take to settle
     max_relax_steps: int = integer(1000, lo=0)
+    # a point whose RVE's mean stress is at most loose_pressure x its initial one (every cohesionless
+    # RVE without a contact: zero) is loose (docs/loose.md): its stress is what its DEM gives, which
+    # goes on following the strain (its contacts form again when it is compressed), its tangent is
+    # loose_stiffness x its initial one (the FEM system stays regular: the converged state does not
+    # depend on it), and the quasi-static check, which a packing near or past losing its last contact
+    # cannot pass (YADE's ratio is NaN without contacts), is not applied to it
+    loose_pressure: float = real(0.01, lo=0, hi=1)
+    loose_stiffness: float = real(0.01, lo=0, hi=1, lo_open=True)
     # continue trials: an RVE whose strain increment changed by at most this (largest Mandel
     # component) since it last ran keeps its stress and tangent, unstepped; 0 = always run
     skip_strain_change: float = real(0.0, lo=0)

@@ -111,7 +111,8 @@ def build_material(case, problem, n_points, strain_size=3, points=None):
                                max_unbalanced=m.max_unbalanced, max_relax_steps=m.max_relax_steps, tangent=m.tangent,
                                probe_strain=m.probe_strain, skip_below=m.skip_strain_change,
                                tangent_refresh=m.tangent_refresh, reply_timeout=m.reply_timeout,
-                               rebalance=m.rebalance, strain_rate=m.strain_rate)
+                               rebalance=m.rebalance, strain_rate=m.strain_rate, loose_pressure=m.loose_pressure,
+                               loose_stiffness=m.loose_stiffness)
     except ValueError as exc:  # e.g. a packing whose time step is unstable
         raise CaseError(f"material.packing: {exc}") from exc
     if material.strain_size != strain_size:

@@ -23,6 +23,11 @@ The options:
   (largest Mandel component) since it last ran is not stepped and keeps its answer.
 - strain_rate "inertial": each RVE's DEM steps per unit strain from its committed mean stress
   (inertial_rate); "constant": dem_steps_per_strain for all.
+- loose_pressure, loose_stiffness: a point whose trial mean stress is at most loose_pressure x its
+  initial one (every RVE without a contact) is loose (loose_points): its stress stays the DEM's, whose
+  periodic cell goes on following the strain, its tangent is loose_stiffness x its initial one, and
+  the quasi-static check passes it by. commit() sets loose_note, the loose points of the committed
+  state and those that became loose or confined again, for the run's log.
 """
 import logging
 import os
@@ -124,15 +129,31 @@ def check_trial_strain(de):
                          "in one trial)")
 
 
-def check_equilibrium(cat, de, max_unbalanced, k, max_relax_steps):
-    """A TrialError if an RVE lost every contact, a MaterialError if one is not quasi-static."""
+def loose_points(stress, initial_stress, fraction):
+    """The points whose mean stress p (compression positive) is at most fraction x their initial
+    one: every cohesionless RVE without a contact (p = 0) is among them."""
+    p, p0 = -mean_and_deviatoric(stress)[0], -mean_and_deviatoric(initial_stress)[0]
+    return p <= fraction * p0
+
+
+def loose_note(before, after, shown=5):
+    """The log's words on the loose points of a committed step ('' when none is loose or changed):
+    how many, and the first few that became loose and that are confined again."""
+    became, back = np.flatnonzero(after & ~before), np.flatnonzero(before & ~after)
+    if not (after.any() or back.size):
+        return ""
+
+    def first(idx):
+        return "[" + ", ".join(map(str, idx[:shown])) + (", ..." if idx.size > shown else "") + "]"
+    return (f"{int(after.sum())} loose RVE points; became loose {became.size} {first(became)}, "
+            f"confined again {back.size} {first(back)}")
+
+
+def check_equilibrium(cat, max_unbalanced, k, max_relax_steps, loose):
+    """A MaterialError if a point that is not loose is not quasi-static (YADE's ratio is NaN
+    without a single contact: a point without one is loose, and not checked)."""
     unb = cat["unbalanced"]
-    apart = np.flatnonzero(np.isnan(unb))  # YADE's ratio is NaN without a single contact
-    if apart.size:
-        i = int(apart[0])
-        raise TrialError(f"{apart.size} RVEs lost every contact in the trial (first at Gauss point {i}, "
-                         f"strain increment {de[i].round(6).tolist()})")
-    bad = np.flatnonzero(~(unb <= max_unbalanced))
+    bad = np.flatnonzero(~loose & ~(unb <= max_unbalanced))
     if bad.size:
         i = int(bad[np.argmax(np.nan_to_num(unb[bad], nan=np.inf))])
         raise MaterialError(
@@ -195,7 +216,8 @@ class RveMaterial(Material):
     def __init__(self, packing, n_points, workers=None, dem_steps_per_strain=1e5, min_dem_steps=2,
                  trial_mode="rollback", max_unbalanced=0.02, max_relax_steps=1000, tangent="kr", probe_strain=1e-4,
                  skip_below=0.0, tangent_refresh="trial", reply_timeout=0.0, rebalance=False, strain_rate="constant",
-                 host="127.0.0.1", remote=None, start_timeout=120.0, python=None):
+                 loose_pressure=0.01, loose_stiffness=0.01, host="127.0.0.1", remote=None, start_timeout=120.0,
+                 python=None):
         """The options are cases.Material's, validated there (the one validator), and the module
         docstring says what they do; skip_below is material.skip_strain_change. workers: how many to
         start (None or 0: one per core, up to n_points); remote: multiscale.mpi.Ranks, workers on
@@ -205,6 +227,8 @@ class RveMaterial(Material):
         self.max_unbalanced, self.max_relax_steps = float(max_unbalanced), max_relax_steps
         self.skip_below, self.probe_strain = float(skip_below), float(probe_strain)
         self.rebalance = bool(rebalance)
+        self.loose_pressure, self.loose_stiffness = float(loose_pressure), float(loose_stiffness)
+        self.loose_note = ""  # the log's words on the last commit's loose points (loose_note)
         paths = packing_files(packing, n_points)
         self.n_points = len(paths)
         self.group = WorkerGroup(self.n_points, worker_count(workers, self.n_points), reply_timeout, host,
@@ -246,7 +270,7 @@ class RveMaterial(Material):
         de = check_strain_increment(dstrain, self.n_points, self.strain_size)
         check_trial_strain(de)
         cat = self.trial(de)
-        self.accept(cat, de)
+        self.accept(cat)
         return cat["stress"].copy(), cat["tangent"].copy()
 
     def trial(self, dstrain, active=None):
@@ -271,11 +295,16 @@ class RveMaterial(Material):
             cat["tangent"] = self.initial_tangent
         return cat
 
-    def accept(self, cat, de):
-        """cat's stress and tangent become the pending trial (what commit keeps), then the RVEs'
-        checks: de (the FEM's increments) names a torn RVE's."""
+    def accept(self, cat):
+        """The loose points of cat get the regularising tangent (in cat), its stress and tangent
+        become the pending trial (what commit keeps), then the quasi-static check of the others."""
+        loose = loose_points(cat["stress"], self.initial_stress, self.loose_pressure)
+        if loose.any():  # only then: a run whose points all stay confined keeps its bits
+            cat["tangent"] = np.where(loose[:, None, None], self.loose_stiffness * self.initial_tangent,
+                                      cat["tangent"])
+        self.diagnostics["loose"] = loose
         self._trial = (cat["stress"], cat["tangent"])
-        check_equilibrium(cat, de, self.max_unbalanced, self.k, self.max_relax_steps)
+        check_equilibrium(cat, self.max_unbalanced, self.k, self.max_relax_steps, loose)
 
     def rollback(self):
         """Drop the pending trial: the next evaluate starts from the committed state
@@ -291,14 +320,22 @@ class RveMaterial(Material):
         self.timing["commit_seconds"] += time.perf_counter() - t0
         self.group.reap()
         self.timing["commits"] += 1
+        before = self.loose
         self.stress, self.tangent = self._trial
+        self.loose_note = loose_note(before, self.loose)
         self.step_dem_steps, self._acc_steps = self._acc_steps, np.zeros(self.n_points, dtype=np.int64)
         self._trial = None
         self._fresh = True
 
+    @property
+    def loose(self):
+        """The loose points of the committed state (a function of its stress: a resume sees them)."""
+        return loose_points(self.stress, self.initial_stress, self.loose_pressure)
+
     def micro_state(self):
         out = self.group.gather(self.group.broadcast("state"))
         out["dem_steps"] = self.step_dem_steps  # of the committed step, every attempt and trial
+        out["loose"] = self.loose.astype(float)  # 1: loose (loose_points), 0: confined
         return out
 
     def save_packings(self, indices, paths):

@@ -69,6 +69,17 @@ def _diagnostic(material, key, reduce, default):
     return reduce(d[key]) if key in d else default
 
 
+def max_unbalanced(material):
+    """The largest unbalanced-force ratio of the last trial over the points the quasi-static check
+    applies to: not the loose ones (diagnostics "loose"); NaN if every point is loose."""
+    d = getattr(material, "diagnostics", None) or {}
+    if "unbalanced" not in d:
+        return 0.0
+    unb = np.asarray(d["unbalanced"])
+    checked = unb[~d["loose"]] if "loose" in d else unb
+    return float(np.max(checked)) if checked.size else float("nan")
+
+
 # ---------------------------------------------------------------- acceptance
 
 def accepts(settings, it, residual, du_rel, floor, carry_from, du_last=np.inf):
@@ -391,12 +402,14 @@ def accept_step(problem, model, material, state, control, attempt, t0):
                     "is carried into the next step (newton.carry_imbalance)", state.step + 1, result.iterations,
                     result.residual, control.settings.residual_cap)
     commit(model, material, state, result, h)
+    if getattr(material, "loose_note", ""):  # which points are loose, which became so or recovered
+        log.info("step %d: %s", state.step, material.loose_note)
     control.grow(state, h, cutbacks)
     name = problem.load_name
     record = dict(step=state.step, **{name: state.load}, **problem.record(model, result.stress, state.load),
                   newton_iterations=result.iterations, cutbacks=cutbacks, residual=result.residual,
                   noise_floor=result.floor, carried=int(result.carried), dem_steps_total=dem_steps,
-                  max_unbalanced=_diagnostic(material, "unbalanced", lambda a: float(np.max(a)), 0.0),
+                  max_unbalanced=max_unbalanced(material),
                   wall_time_s=time.time() - t0)
     state.records.append(record)
     return record

@@ -158,7 +158,7 @@ def test_inertial_strain_rate_sets_each_rves_dem_steps_by_its_pressure(rve60):
         checked_rve_material(rve60, 1, workers=1, strain_rate="adaptive")
 
 
-def test_initial_tangent_is_kept_and_a_torn_rve_is_a_trial_error(rve60):
+def test_initial_tangent_is_kept_and_a_torn_rve_is_loose(rve60):
     from multiscale.material import TrialError
     with checked_rve_material(rve60, 2, workers=1, tangent="initial") as pool:
         loaded = pool.tangent.copy()
@@ -166,8 +166,12 @@ def test_initial_tangent_is_kept_and_a_torn_rve_is_a_trial_error(rve60):
         np.testing.assert_array_equal(t, loaded)
         pool.commit()
         np.testing.assert_array_equal(pool.tangent, loaded)
-        with pytest.raises(TrialError, match="lost every contact.*Gauss point 1"):
-            pool.evaluate(np.array([[0.0, 0.0, 0.0], [0.05, 0.05, 0.0]]))
+        # an RVE pulled apart carries no stress and is loose: the regularising tangent, no error
+        # (tests/test_loose_points.py follows one through unloading and reloading)
+        s, t = pool.evaluate(np.array([[0.0, 0.0, 0.0], [0.05, 0.05, 0.0]]))
+        assert pool.diagnostics["contacts"][1] == 0 and pool.diagnostics["loose"].tolist() == [False, True]
+        assert np.all(s[1] == 0.0)
+        np.testing.assert_array_equal(t, [loaded[0], pool.loose_stiffness * loaded[1]])
         pool.rollback()
         # a diverging iterate is a failed attempt (cut back), never k x strain DEM steps per RVE
         with pytest.raises(TrialError, match=r"strain increment of 0\.6 at Gauss point 0 \(more than 0\.5"):

@@ -1,0 +1,68 @@
+"""Loose points (material.loose_pressure, loose_stiffness; docs/loose.md): a 100-disk RVE unloaded
+isotropically past zero mean stress and compressed again, through the driver (an RveMaterial of one
+point on a real worker) against a direct DEM run of the same strain path in this process."""
+import numpy as np
+import pytest
+
+from multiscale import cases
+from multiscale.rve import loose_note, loose_points
+from multiscale.tensors import mean_and_deviatoric
+from tests.conftest import in_fresh_process
+from tests.loose_path import FRACTION, PATH, STIFFNESS, direct_path, driver_path
+
+
+@in_fresh_process
+def test_an_rve_unloaded_past_zero_stress_is_loose_and_recovers_on_reloading():
+    (s0, d0), rows = driver_path()
+    p0 = -mean_and_deviatoric(s0)[0]
+    s0_direct, direct = direct_path()
+    np.testing.assert_array_equal(s0, s0_direct)
+    p = np.array([-mean_and_deviatoric(r["stress"])[0] for r in rows])
+    loose = np.array([r["loose"] for r in rows])
+    for r, dem in zip(rows, direct):
+        # the stress is the DEM's, loose or not (nothing clamped): the worker's path is the direct one
+        np.testing.assert_array_equal(r["stress"], dem["stress"])
+        assert r["contacts"] == dem["contacts"] and r["micro_loose"] == r["loose"]
+        # a loose point answers the regularising tangent, a confined one the DEM's
+        np.testing.assert_array_equal(r["tangent"], STIFFNESS * d0 if r["loose"] else dem["tangent"])
+        if dem["contacts"] == 0:  # without a contact: no stress at all (YADE's ratio NaN), and loose
+            assert r["loose"] and np.all(r["stress"] == 0.0) and np.isnan(dem["unbalanced"])
+    np.testing.assert_array_equal(loose, p <= FRACTION * p0)
+    # the path goes through contactless states, and through loose ones with a few contacts that the
+    # quasi-static check (max_unbalanced 0.02) would have stopped
+    assert sum(d["contacts"] == 0 for d in direct) >= 3
+    assert any(r["loose"] and d["contacts"] > 0 and d["unbalanced"] > 0.02 for r, d in zip(rows, direct))
+    # unloaded: confined, then loose; reloaded: confined again, its compression back past p0 at -2e-3
+    first, last = np.flatnonzero(loose)[[0, -1]]
+    assert not loose[:first].any() and loose[first:last + 1].all() and not loose[last + 1:].any()
+    assert PATH[first] > 0 and PATH[last + 1] < 0
+    assert p[-1] > p0 and direct[-1]["contacts"] > 100
+    # the log's words: when the point became loose and when it was confined again
+    notes = [r["note"] for r in rows]
+    assert notes[first] == "1 loose RVE points; became loose 1 [0], confined again 0 []"
+    assert notes[last + 1] == "0 loose RVE points; became loose 0 [], confined again 1 [0]"
+    assert all(n.startswith("1 loose RVE points; became loose 0") for n in notes[first + 1:last + 1])
+    assert all(n == "" for i, n in enumerate(notes) if i < first or i > last + 1)
+
+
+def test_loose_points_and_their_log_words():
+    initial = np.tile([-1e5, -1e5, 0.0], (4, 1))
+    stress = np.array([[-1e5, -1e5, 0.0], [0.0, 0.0, 0.0], [-1e3, -1e3, 5e2], [-1.2e3, -0.9e3, 0.0]])
+    np.testing.assert_array_equal(loose_points(stress, initial, 0.01), [False, True, True, False])
+    np.testing.assert_array_equal(loose_points(stress, initial, 0.0), [False, True, False, False])
+    none = np.zeros(8, dtype=bool)
+    assert loose_note(none, none) == ""
+    after = np.arange(8) >= 1
+    assert loose_note(none, after) == "7 loose RVE points; became loose 7 [1, 2, 3, 4, 5, ...], confined again 0 []"
+    assert loose_note(after, none) == "0 loose RVE points; became loose 0 [], confined again 7 [1, 2, 3, 4, 5, ...]"
+
+
+@pytest.mark.parametrize("key, value, message", [
+    ("loose_stiffness", 0.0, "material.loose_stiffness must be > 0"),
+    ("loose_stiffness", 1.5, "material.loose_stiffness must be <= 1"),
+    ("loose_pressure", -0.1, "material.loose_pressure must be >= 0"),
+    ("loose_pressure", 2.0, "material.loose_pressure must be <= 1"),
+])
+def test_loose_keys_are_validated(key, value, message):
+    with pytest.raises(cases.CaseError, match=message):
+        cases.from_dict({"problem": {"type": "biaxial"}, "material": {"type": "rve", key: value}})
