@@ -82,7 +82,8 @@ def figure(rows, path):
         a1.plot(e[mask], [r["p_driver"] / 1e3 for r, m in zip(rows, mask) if m], "k" + style, label=f"driver, {what}")
     a1.plot(e, [r["p_direct"] / 1e3 for r in rows], "o", mfc="none", color="tab:red", ms=5, label="direct DEM")
     loose = np.array([r["loose"] for r in rows], dtype=bool)
-    a1.plot(e[loose], [r["p_driver"] / 1e3 for r in rows if r["loose"]], "s", color="tab:blue", ms=4, label="loose (driver)")
+    a1.plot(e[loose], [r["p_driver"] / 1e3 for r in rows if r["loose"]], "s", color="tab:blue", ms=4,
+            label="loose (driver)")
     a1.set_xlabel("volumetric strain (%, extension positive)")
     a1.set_ylabel("mean stress p (kPa, compression positive)")
     a1.legend()

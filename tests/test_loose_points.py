@@ -66,3 +66,36 @@ def test_loose_points_and_their_log_words():
 def test_loose_keys_are_validated(key, value, message):
     with pytest.raises(cases.CaseError, match=message):
         cases.from_dict({"problem": {"type": "biaxial"}, "material": {"type": "rve", key: value}})
+
+
+def test_docs_loose_numbers_are_the_bench_files():
+    """docs/loose.md's figures of the unload-reload path, from docs/loose/unload_reload.{json,csv}."""
+    import csv
+    import json
+    import os
+    from tests.conftest import ROOT
+    with open(os.path.join(ROOT, "docs", "loose", "unload_reload.json")) as f:
+        j = json.load(f)
+    with open(os.path.join(ROOT, "docs", "loose", "unload_reload.csv"), newline="") as f:
+        rows = list(csv.DictReader(f))[1:]
+    with open(os.path.join(ROOT, "docs", "loose.md")) as f:
+        md = f.read()
+    stopped = [r for r in rows if r["loose"] == "1" and r["contacts"] != "0" and float(r["unbalanced_direct"]) > 0.02]
+    assert len(stopped) == j["loose_with_contacts_above_max_unbalanced"]
+    assert j["steps_loose"] == sum(r["loose"] == "1" for r in rows)
+    assert j["steps_without_contact"] == sum(r["contacts"] == "0" for r in rows)
+    for words in (f"p₀ = {j['p0'] / 1e3:.1f} kPa",
+                  f"largest difference of p and of q **{j['max_abs_p_driver_minus_direct']:.1f} Pa**",
+                  f"{j['steps_loose']} of the {j['steps']} steps",
+                  f"from an extension of {1e3 * j['first_loose_strain_xx']:.1f}·10⁻³",
+                  f"| without a contact | {j['steps_without_contact']} steps",
+                  f"| {len(stopped)} step ({stopped[0]['contacts']} contacts, unbalanced-force ratio "
+                  f"{float(stopped[0]['unbalanced_direct']):.2f} ",
+                  f"at {1e3 * j['confined_again_strain_xx']:.1f}·10⁻³ on reloading, "
+                  f"p = {j['p_confined_again'] / 1e3:.1f} kPa",
+                  f"at zero strain p = {j['p_at_zero_strain_reloaded'] / 1e3:.1f} kPa",
+                  f"at −2·10⁻³ {j['p_end'] / 1e3:.1f} kPa",
+                  f"at most {1e3 * j['max_speed_without_contact']:.1f} mm/s",
+                  f"a drift of {1e6 * j['drift_per_dem_step_without_contact']:.2f} µm per DEM"):
+        assert words in md, words
+    assert j["max_abs_p_driver_minus_direct"] == 0.0 and j["max_abs_q_driver_minus_direct"] == 0.0
