@@ -92,10 +92,11 @@ class Material:
     max_relax_steps: int = integer(1000, lo=0)
     # a point whose RVE's mean stress is at most loose_pressure x its initial one (every cohesionless
     # RVE without a contact: zero) is loose (docs/loose.md): its stress is what its DEM gives, which
-    # goes on following the strain (its contacts form again when it is compressed), its tangent is
-    # loose_stiffness x its initial one (the FEM system stays regular: the converged state does not
-    # depend on it), and the quasi-static check, which a packing near or past losing its last contact
-    # cannot pass (YADE's ratio is NaN without contacts), is not applied to it
+    # goes on following the strain (its contacts form again when it is compressed), and the
+    # quasi-static check, which a packing near or past losing its last contact cannot pass (YADE's
+    # ratio is NaN without contacts), is not applied to it. A point without a contact (its DEM
+    # tangent zero) answers loose_stiffness x its initial tangent (the FEM system stays regular: the
+    # converged state does not depend on it); one with contacts keeps its DEM's
     loose_pressure: float = real(0.01, lo=0, hi=1)
     loose_stiffness: float = real(0.01, lo=0, hi=1, lo_open=True)
     # continue trials: an RVE whose strain increment changed by at most this (largest Mandel

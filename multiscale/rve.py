@@ -25,9 +25,10 @@ The options:
   (inertial_rate); "constant": dem_steps_per_strain for all.
 - loose_pressure, loose_stiffness: a point whose trial mean stress is at most loose_pressure x its
   initial one (every RVE without a contact) is loose (loose_points): its stress stays the DEM's, whose
-  periodic cell goes on following the strain, its tangent is loose_stiffness x its initial one, and
-  the quasi-static check passes it by. commit() sets loose_note, the loose points of the committed
-  state and those that became loose or confined again, for the run's log.
+  periodic cell goes on following the strain, and the quasi-static check passes it by. One without a
+  contact, whose DEM tangent is zero, answers loose_stiffness x its initial tangent; one that still
+  has contacts keeps its DEM's. commit() sets loose_note, the loose points of the committed state
+  and those that became loose or confined again, for the run's log.
 """
 import logging
 import os
@@ -296,11 +297,13 @@ class RveMaterial(Material):
         return cat
 
     def accept(self, cat):
-        """The loose points of cat get the regularising tangent (in cat), its stress and tangent
-        become the pending trial (what commit keeps), then the quasi-static check of the others."""
+        """The points of cat without a contact get the regularising tangent (in cat), its stress
+        and tangent become the pending trial (what commit keeps), then the quasi-static check of
+        the points that are not loose."""
         loose = loose_points(cat["stress"], self.initial_stress, self.loose_pressure)
-        if loose.any():  # only then: a run whose points all stay confined keeps its bits
-            cat["tangent"] = np.where(loose[:, None, None], self.loose_stiffness * self.initial_tangent,
+        apart = cat["contacts"] == 0  # their DEM tangent is zero (a surrogate's point has -1)
+        if apart.any():  # only then: a run whose RVEs all keep contacts keeps its bits
+            cat["tangent"] = np.where(apart[:, None, None], self.loose_stiffness * self.initial_tangent,
                                       cat["tangent"])
         self.diagnostics["loose"] = loose
         self._trial = (cat["stress"], cat["tangent"])

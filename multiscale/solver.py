@@ -70,14 +70,14 @@ def _diagnostic(material, key, reduce, default):
 
 
 def max_unbalanced(material):
-    """The largest unbalanced-force ratio of the last trial over the points the quasi-static check
-    applies to: not the loose ones (diagnostics "loose"); NaN if every point is loose."""
+    """The largest unbalanced-force ratio of the last trial over the points that have one (YADE's
+    is NaN without a contact: a loose point's); NaN if none has."""
     d = getattr(material, "diagnostics", None) or {}
     if "unbalanced" not in d:
         return 0.0
     unb = np.asarray(d["unbalanced"])
-    checked = unb[~d["loose"]] if "loose" in d else unb
-    return float(np.max(checked)) if checked.size else float("nan")
+    unb = unb[~np.isnan(unb)]
+    return float(np.max(unb)) if unb.size else float("nan")
 
 
 # ---------------------------------------------------------------- acceptance

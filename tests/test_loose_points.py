@@ -23,8 +23,8 @@ def test_an_rve_unloaded_past_zero_stress_is_loose_and_recovers_on_reloading():
         # the stress is the DEM's, loose or not (nothing clamped): the worker's path is the direct one
         np.testing.assert_array_equal(r["stress"], dem["stress"])
         assert r["contacts"] == dem["contacts"] and r["micro_loose"] == r["loose"]
-        # a loose point answers the regularising tangent, a confined one the DEM's
-        np.testing.assert_array_equal(r["tangent"], STIFFNESS * d0 if r["loose"] else dem["tangent"])
+        # a point without a contact answers the regularising tangent, every other one the DEM's
+        np.testing.assert_array_equal(r["tangent"], STIFFNESS * d0 if dem["contacts"] == 0 else dem["tangent"])
         if dem["contacts"] == 0:  # without a contact: no stress at all (YADE's ratio NaN), and loose
             assert r["loose"] and np.all(r["stress"] == 0.0) and np.isnan(dem["unbalanced"])
     np.testing.assert_array_equal(loose, p <= FRACTION * p0)
