@@ -21,9 +21,10 @@ from multiscale.run import run_case
 EXIT_STOPPED = 3
 
 # On --resume these may differ from the run's case.toml (newton.*: solver settings, e.g. to get
-# past a hard step, or more relaxation for RVEs); anything else would change the history written.
-RESUME_MAY_CHANGE = ("loading.target", "loading.steps", "material.workers",
-                     "material.max_relax_steps", "material.max_unbalanced", "newton.")
+# past a hard step, or more relaxation for RVEs; loose_stiffness moves only the Newton path); anything
+# else would change the history written.
+RESUME_MAY_CHANGE = ("loading.target", "loading.steps", "material.workers", "material.max_relax_steps",
+                     "material.max_unbalanced", "material.loose_stiffness", "newton.")
 
 
 def _cmd_run(args):
