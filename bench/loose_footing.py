@@ -38,12 +38,14 @@ def steps_of(folder):
             p = -mean_and_deviatoric(g["stress"][:])[0] + 0.0
             i = int(np.argmin(p))
             rec = records[step]
-            rows.append(dict(step=step, settlement_ratio=rec["settlement_ratio"], bearing_pressure=rec["bearing_pressure"],
-                             cutbacks=rec["cutbacks"], newton_iterations=rec["newton_iterations"],
+            rows.append(dict(step=step, settlement_ratio=rec["settlement_ratio"],
+                             bearing_pressure=rec["bearing_pressure"], cutbacks=rec["cutbacks"],
+                             newton_iterations=rec["newton_iterations"],
                              loose_points=int(g["loose"][:].sum()) if "loose" in g else "",
                              points_without_contact=int((g["contacts"][:] == 0).sum()), lowest_p=repr(float(p[i])),
                              lowest_p_point=i, lowest_p_contacts=int(g["contacts"][i]),
-                             lowest_p_x=repr(float(g["coordinates"][i, 0])), lowest_p_y=repr(float(g["coordinates"][i, 1]))))
+                             lowest_p_x=repr(float(g["coordinates"][i, 0])),
+                             lowest_p_y=repr(float(g["coordinates"][i, 1]))))
     return rows
 
 
@@ -52,7 +54,8 @@ def compare(a, b):
     ra, rb = read_records(a), read_records(b)
     keep = [i for i, h in enumerate(ra[0]) if not h.startswith("wall_time")]
     differ = [[n, ra[0][i]] for n, (x, y) in enumerate(zip(ra[1:], rb[1:]), 1) for i in keep if x[i] != y[i]]
-    return {"runs": [os.path.relpath(a), os.path.relpath(b)], "header_same": ra[0] == rb[0], "rows": [len(ra) - 1, len(rb) - 1],
+    return {"runs": [os.path.relpath(a), os.path.relpath(b)], "header_same": ra[0] == rb[0],
+            "rows": [len(ra) - 1, len(rb) - 1],
             "columns_compared": [ra[0][i] for i in keep], "differing_cells": differ,
             "identical": ra[0] == rb[0] and len(ra) == len(rb) and not differ}
 

@@ -99,3 +99,39 @@ def test_docs_loose_numbers_are_the_bench_files():
                   f"a drift of {1e6 * j['drift_per_dem_step_without_contact']:.2f} µm per DEM"):
         assert words in md, words
     assert j["max_abs_p_driver_minus_direct"] == 0.0 and j["max_abs_q_driver_minus_direct"] == 0.0
+
+
+def test_the_solver_logs_the_loose_note_and_records_the_ratio_of_points_that_have_one(tmp_path):
+    """The solver's side (a linear-elastic double for the plumbing; the notes and NaN ratios are what an
+    RveMaterial gives, tests above): a run.log line per step with loose points, none without."""
+    import csv
+    import os
+    from multiscale.material import LinearElastic
+    from multiscale.run import build_model, run_case
+    from tests.test_solver import TINY, Delegating
+
+    class Loosening(Delegating):
+        def __init__(self, n):
+            self.inner = LinearElastic(n, 1e8, 0.3, initial_stress=(-1e5, -1e5, 0.0))
+            self.commits, self.loose_note, self.diagnostics = 0, "", {}
+
+        def evaluate(self, de):
+            unb = np.full(len(de), 0.01)
+            unb[0] = np.nan if self.commits == 1 else 0.5  # point 0: contactless in step 2
+            self.diagnostics = {"dem_steps": np.full(len(de), 3), "unbalanced": unb}
+            return self.inner.evaluate(de)
+
+        def commit(self):
+            self.inner.commit()
+            self.commits += 1
+            self.loose_note = "1 loose RVE points; became loose 1 [0], confined again 0 []" if self.commits == 2 else ""
+
+    case = cases.load(TINY, ["loading.target=0.003"])
+    out = str(tmp_path / "run")
+    run_case(case, out, material=Loosening(build_model(case).n_points), console=False)
+    with open(os.path.join(out, "run.log")) as f:
+        lines = [ln for ln in f if "loose RVE points" in ln]
+    assert len(lines) == 1
+    assert lines[0].rstrip().endswith("step 2: 1 loose RVE points; became loose 1 [0], confined again 0 []")
+    with open(os.path.join(out, "platen.csv"), newline="") as f:
+        assert [float(r["max_unbalanced"]) for r in csv.DictReader(f)] == [0.5, 0.01, 0.5]
