@@ -135,3 +135,24 @@ def test_the_solver_logs_the_loose_note_and_records_the_ratio_of_points_that_hav
     assert lines[0].rstrip().endswith("step 2: 1 loose RVE points; became loose 1 [0], confined again 0 []")
     with open(os.path.join(out, "platen.csv"), newline="") as f:
         assert [float(r["max_unbalanced"]) for r in csv.DictReader(f)] == [0.5, 0.01, 0.5]
+
+
+def test_docs_loose_footing_numbers_are_the_bench_files():
+    """docs/loose.md's footing figures, from docs/loose/footing_compare.json and footing_new.csv."""
+    import csv
+    import json
+    import os
+    from tests.conftest import ROOT
+    with open(os.path.join(ROOT, "docs", "loose", "footing_compare.json")) as f:
+        cmp = json.load(f)
+    with open(os.path.join(ROOT, "docs", "loose", "footing_new.csv"), newline="") as f:
+        last = list(csv.DictReader(f))[-1]
+    with open(os.path.join(ROOT, "docs", "loose.md")) as f:
+        md = f.read()
+    assert cmp["identical"] and cmp["rows"] == [28, 28] and not cmp["differing_cells"]
+    assert "max_unbalanced" in cmp["columns_compared"] and "wall_time_s" not in cmp["columns_compared"]
+    assert last["loose_points"] == "1" and last["step"] == "28"
+    for words in (f"`footing.csv`, {cmp['rows'][0]} rows", f"Gauss point {last['lowest_p_point']} at the last step",
+                  f"(p = {float(last['lowest_p']):.1f} Pa on {last['lowest_p_contacts']} contacts)",
+                  f"became loose 1 [{last['lowest_p_point']}]"):
+        assert words in md, words
