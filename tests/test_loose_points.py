@@ -156,3 +156,21 @@ def test_docs_loose_footing_numbers_are_the_bench_files():
                   f"(p = {float(last['lowest_p']):.1f} Pa on {last['lowest_p_contacts']} contacts)",
                   f"became loose 1 [{last['lowest_p_point']}]"):
         assert words in md, words
+
+
+def test_docs_loose_footing_to_10pc_numbers_are_the_bench_file():
+    import csv
+    import os
+    from tests.conftest import ROOT
+    with open(os.path.join(ROOT, "docs", "loose", "footing_10pc.csv"), newline="") as f:
+        rows = list(csv.DictReader(f))
+    with open(os.path.join(ROOT, "docs", "loose.md")) as f:
+        md = f.read()
+    assert float(rows[-1]["settlement_ratio"]) == 0.1 and all(r["cutbacks"] == "0" for r in rows)
+    first = next(r["step"] for r in rows if r["loose_points"] not in ("", "0"))
+    for words in (f"**10 % of B in {len(rows)} steps with no cut-back**",
+                  f"pressure of {float(rows[-1]['bearing_pressure']) / 1e3:.0f} kPa",
+                  f"Point 494 is loose from step {first} on",
+                  f"{rows[-1]['loose_points']} loose points\nat 10 %",
+                  f"at most {max(int(r['points_without_contact']) for r in rows)} of them without a contact"):
+        assert words in md, words
