@@ -58,6 +58,7 @@ class RveWrapper(Material):
     timing = property(lambda self: self.rve.timing)
     n_workers = property(lambda self: self.rve.n_workers)
     procs = property(lambda self: self.rve.procs)
+    loose_note = property(lambda self: self.rve.loose_note)
 
     def rollback(self):
         self.rve.rollback()
@@ -97,7 +98,7 @@ class MixedFidelity(RveWrapper):
         cheap = ~self._dem
         cat["stress"][cheap] = guess[cheap]
         cat["tangent"][cheap] = self.secant[cheap, None, None] * self.rve_tangent[cheap]
-        self.rve.accept(cat, de)
+        self.rve.accept(cat)
         return cat["stress"].copy(), cat["tangent"].copy()
 
     def _select(self, de):
@@ -181,7 +182,7 @@ class Similarity(RveWrapper):
                                + np.einsum("nij,nj->ni", d, de[tied] - de[a]))
         cat["tangent"][tied] = d
         self._de = de
-        self.rve.accept(cat, de)
+        self.rve.accept(cat)
         return cat["stress"].copy(), cat["tangent"].copy()
 
     def commit(self):
