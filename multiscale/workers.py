@@ -71,15 +71,18 @@ def fewest_moves(cost, parts):
     """Items to move between parts, [(item, from part, to part), ...], that make the largest part's
     cost REBALANCE_GAIN smaller, chosen greedily: each move takes from the dearest part to the
     cheapest the item whose cost is nearest half their gap (ties to the lower index: the same costs
-    give the same moves). [] where no such moves exist."""
+    give the same moves), until the dearest is within REBALANCE_GAIN of the mean. [] where no such
+    moves exist."""
     cost = np.asarray(cost, dtype=float)
     load = np.array([cost[p].sum() for p in parts])
     if len(parts) < 2 or load.max() <= 0:
         return []
     held = [np.sort(np.asarray(p, dtype=np.int64)) for p in parts]
-    moves, before = [], load.max()
+    moves, before, fair = [], load.max(), (1 + REBALANCE_GAIN) * load.mean()
     while True:
         hi, lo = int(np.argmax(load)), int(np.argmin(load))
+        if load[hi] <= fair:  # balanced enough: a move more costs a transfer and gains little
+            break
         gap = load[hi] - load[lo]
         c = cost[held[hi]]
         fits = np.flatnonzero((c > 0) & (c < gap))

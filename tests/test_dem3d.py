@@ -162,13 +162,14 @@ def test_a_3d_rve_runs_through_rvematerial_trials_rollback_and_commit(rve3d):
     np.testing.assert_array_equal(s4[0], np.array([float.fromhex(x) for x in out.split()]))
 
 
-def test_a_3d_trial_that_tears_an_rve_is_a_trial_error_and_the_state_survives(rve3d):
-    from multiscale.material import TrialError
+def test_a_3d_trial_that_tears_an_rve_leaves_it_loose_and_the_state_survives(rve3d):
     with checked_rve_material(rve3d, 2, workers=1, tangent="perturbation", probe_strain=1e-5) as pool:
         s0, _ = pool.evaluate(np.tile(STEP3, (2, 1)))
         pool.rollback()
-        with pytest.raises(TrialError, match="lost every contact.*Gauss point 1"):
-            pool.evaluate(np.array([np.zeros(6), [0.05, 0.05, 0.05, 0.0, 0.0, 0.0]]))
+        # pulled apart: no contact, no stress, loose (docs/loose.md), and no error
+        s, _ = pool.evaluate(np.array([np.zeros(6), [0.05, 0.05, 0.05, 0.0, 0.0, 0.0]]))
+        assert pool.diagnostics["contacts"][1] == 0 and pool.diagnostics["loose"].tolist() == [False, True]
+        np.testing.assert_array_equal(s[1], np.zeros(6))
         pool.rollback()
         s1, t1 = pool.evaluate(np.tile(STEP3, (2, 1)))
         np.testing.assert_array_equal(s1, s0)
