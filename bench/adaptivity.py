@@ -195,7 +195,7 @@ def chart():
     ax.set_yscale("log")
     ax.set_xlabel("DEM steps / the same case's at tolerance 0")
     ax.set_ylabel("L2 from tolerance 0 / the chaotic spread")
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, loc="lower left")
     fig.tight_layout()
     fig.savefig(os.path.join(ROOT, OUT, "chart.png"), dpi=120)
 

@@ -464,6 +464,13 @@ def test_adaptivity_tables_are_its_csv_files():
     for r in read_csv(os.path.join(DOCS, "adaptivity", "answers_reduced_rough.csv")):
         check_row(md, r["what"], pct(r, "dem_work_ratio"), pct(r, "active_share_mean"), pct(r, "l2"), pct(r, "peak"),
                   where="answers")
+    for r in read_csv(os.path.join(DOCS, "adaptivity", "similarity_cost.csv")):
+        check_row(md, f"{int(r['points']):,} points, {r['strain_size']} components".replace(",", " ", 1)
+                  if int(r["points"]) >= 1000 else f"{r['points']} points, {r['strain_size']} components",
+                  [float(r["seconds"])], [float(r["peak_mb"])], [float(r["n2_matrix_mb"])], where="cost")
+    for r in read_csv(os.path.join(DOCS, "scaling", "model_adaptivity-rough-1e-3.csv")):
+        check_row(md, f"{r['rves']} on {r['workers']}", *([100 * float(r[k])] for k in (
+            "efficiency_static", "efficiency_balanced", "efficiency_moved", "efficiency_bound")), where="scale")
 
 
 def test_triaxial_fem_scale_tables_are_the_benchs_file():
@@ -535,10 +542,3 @@ def test_rve3d_tables_are_the_size_study_pressure_and_cost_files():
     check_row(md, "cost per DEM step", [1e3 * cost["seconds_per_step_2d"]], [1e3 * cost["seconds_per_step_3d"]],
               [cost["ratio_3d_2d"]], where="rve3d.md")
     assert f"**{summary['chosen_particles']} spheres**" in md
-    for r in read_csv(os.path.join(DOCS, "adaptivity", "similarity_cost.csv")):
-        check_row(md, f"{int(r['points']):,} points, {r['strain_size']} components".replace(",", " ", 1)
-                  if int(r["points"]) >= 1000 else f"{r['points']} points, {r['strain_size']} components",
-                  [float(r["seconds"])], [float(r["peak_mb"])], [float(r["n2_matrix_mb"])], where="cost")
-    for r in read_csv(os.path.join(DOCS, "scaling", "model_adaptivity-rough-1e-3.csv")):
-        check_row(md, f"{r['rves']} on {r['workers']}", *([100 * float(r[k])] for k in (
-            "efficiency_static", "efficiency_balanced", "efficiency_moved", "efficiency_bound")), where="scale")
