@@ -64,8 +64,8 @@ def kernel_of_scene():
 
 
 class RveSet:
-    """The RVEs of one worker: load, trial, state, save, and export/replace (one RVE takes over
-    another's packing)."""
+    """The RVEs of one worker: load, trial, state, save. The functions export, replace, adopt and
+    drop below move packings between RVEs and between workers (state transfers)."""
 
     def __init__(self, run_in_copy=None):
         self.scenes = []          # YADE scene index of each hosted RVE
@@ -215,57 +215,59 @@ class RveSet:
         return len(items)
 
 
-    def export(self, items):
-        """The committed packings of RVEs ``items`` (local indices) as bytes each, for another RVE
-        to take over (a state transfer: multiscale.adaptive); the scenes go on untouched."""
-        blobs = []
-        with tempfile.TemporaryDirectory(prefix="rve-export-") as tmp:
-            path = os.path.join(tmp, "rve.yade.bin")
-            for j in items:
-                O.switchToScene(self.scenes[j])
-                O.save(path)
-                with open(path, "rb") as f:
-                    blobs.append(f.read())
-        return blobs
-
-    def replace(self, items, blobs):
-        """RVE j takes the packing of blob for each (j, blob) (bytes that export gave): read into
-        its own scene, as a checkpoint's packing is read."""
-        with tempfile.TemporaryDirectory(prefix="rve-import-") as tmp:
-            path = os.path.join(tmp, "rve.yade.bin")
-            for j, blob in zip(items, blobs):
-                with open(path, "wb") as f:
-                    f.write(blob)
-                O.switchToScene(self.scenes[j])
-                try:
-                    O.load(path)
-                    if kernel_of_scene() is not self.kernel or self.kernel.packing_dim() != self.dim[j]:
-                        raise ValueError(f"not a {self.dim[j]}D packing")
-                except Exception as exc:
-                    raise RequestError(f"import: RVE {j}: not a packing of this run ({type(exc).__name__}: {exc})") from None
-                self.solid[j] = self.kernel.solid_area()
-        return len(blobs)
+def export(rves, items):
+    """The committed packings of RveSet rves's RVEs ``items`` (local indices) as bytes each, for
+    another RVE to take over (a state transfer: multiscale.adaptive); the scenes go on untouched."""
+    blobs = []
+    with tempfile.TemporaryDirectory(prefix="rve-export-") as tmp:
+        path = os.path.join(tmp, "rve.yade.bin")
+        for j in items:
+            O.switchToScene(rves.scenes[j])
+            O.save(path)
+            with open(path, "rb") as f:
+                blobs.append(f.read())
+    return blobs
 
 
-    def adopt(self, blobs):
-        """New RVEs at the end of this set, one per blob (bytes that export gave on another
-        worker): a packing moving here."""
-        start = len(self.scenes)
-        self.scenes += [O.addScene() for _ in blobs]
-        self.solid += [0.0] * len(blobs)
-        self.dim = np.concatenate([self.dim, np.full(len(blobs), self.dim[0] if len(self.dim) else 0)])
-        self.replace(range(start, len(self.scenes)), blobs)
-        return len(blobs)
+def replace(rves, items, blobs):
+    """RVE j takes the packing of blob for each (j, blob) (bytes that export gave): read into
+    its own scene, as a checkpoint's packing is read."""
+    with tempfile.TemporaryDirectory(prefix="rve-import-") as tmp:
+        path = os.path.join(tmp, "rve.yade.bin")
+        for j, blob in zip(items, blobs):
+            with open(path, "wb") as f:
+                f.write(blob)
+            O.switchToScene(rves.scenes[j])
+            try:
+                O.load(path)
+                if kernel_of_scene() is not rves.kernel or rves.kernel.packing_dim() != rves.dim[j]:
+                    raise ValueError(f"not a {rves.dim[j]}D packing")
+            except Exception as exc:
+                raise RequestError(f"import: RVE {j}: not a packing of this run ({type(exc).__name__}: {exc})") from None
+            rves.solid[j] = rves.kernel.solid_area()
+    return len(blobs)
 
-    def drop(self, items):
-        """Let RVEs ``items`` (local indices) go (they moved to another worker): their scenes are
-        emptied, and the RVEs after them move up."""
-        for j in sorted(set(items), reverse=True):
-            O.switchToScene(self.scenes[j])
-            O.resetThisScene()
-            del self.scenes[j], self.solid[j]
-        self.dim = np.delete(self.dim, sorted(set(items)))
-        return len(items)
+
+def adopt(rves, blobs):
+    """New RVEs at the end of this set, one per blob (bytes that export gave on another
+    worker): a packing moving here."""
+    start = len(rves.scenes)
+    rves.scenes += [O.addScene() for _ in blobs]
+    rves.solid += [0.0] * len(blobs)
+    rves.dim = np.concatenate([rves.dim, np.full(len(blobs), rves.dim[0] if len(rves.dim) else 0)])
+    replace(rves, range(start, len(rves.scenes)), blobs)
+    return len(blobs)
+
+
+def drop(rves, items):
+    """Let RVEs ``items`` (local indices) go (they moved to another worker): their scenes are
+    emptied, and the RVEs after them move up."""
+    for j in sorted(set(items), reverse=True):
+        O.switchToScene(rves.scenes[j])
+        O.resetThisScene()
+        del rves.scenes[j], rves.solid[j]
+    rves.dim = np.delete(rves.dim, sorted(set(items)))
+    return len(items)
 
 
 def _probe(rve_set, rves, c, sign):

@@ -20,7 +20,7 @@ A request that cannot be carried out gets a one-line error and the worker goes o
 breaks the framing ends it (exit code 3).
 """
 # yade_scripts.dem comes first (through rves): it pins the thread counts before numpy loads
-from yade_scripts.rves import RequestError, RveSet, Stepping  # isort: skip
+from yade_scripts.rves import RequestError, RveSet, Stepping, adopt, drop, export, replace  # isort: skip
 
 import math
 import os
@@ -171,7 +171,7 @@ class Server:
         return {"saved": self.rves.save(check_items(h, len(self.rves)))}, {}
 
     def export(self, h, arrays):
-        blobs = self.rves.export(check_locals(h, len(self.rves), "export"))
+        blobs = export(self.rves, check_locals(h, len(self.rves), "export"))
         return {}, {"packing": np.frombuffer(b"".join(blobs), dtype=np.uint8),
                     "sizes": np.array([len(b) for b in blobs], dtype=np.int64)}
 
@@ -180,7 +180,7 @@ class Server:
         items = check_locals(h, len(self.rves), "import")
         if not items:
             return {"imported": 0}, {}
-        return {"imported": self.rves.replace(items, split_packings(items, arrays))}, {}
+        return {"imported": replace(self.rves, items, split_packings(items, arrays))}, {}
 
     def adopt(self, h, arrays):
         self._between_steps("adopt")
@@ -188,14 +188,14 @@ class Server:
         n = 0 if sizes is None else len(sizes)
         if not n:
             return {"adopted": 0}, {}
-        return {"adopted": self.rves.adopt(split_packings([None] * n, arrays))}, {}
+        return {"adopted": adopt(self.rves, split_packings([None] * n, arrays))}, {}
 
     def drop(self, h, arrays):
         self._between_steps("drop")
         items = check_locals(h, len(self.rves), "drop")
         if len(set(items)) == len(self.rves):
             raise RequestError("drop: a worker keeps at least one RVE")
-        return {"dropped": self.rves.drop(items)}, {}
+        return {"dropped": drop(self.rves, items)}, {}
 
     def _between_steps(self, op):
         # a pending trial's child holds scenes forked from the RVEs as they were
