@@ -29,6 +29,17 @@ def rve60(tmp_path_factory):
 
 
 @pytest.fixture(scope="session")
+def shipped_rve100():
+    """rve/rve_100.yade.bin, the demo's packing (make rve/rve_100.yade.bin), made here if it is not yet
+    (the same recipe and seed: the same packing): the tests that recompute a doc's numbers need it."""
+    path = os.path.join(ROOT, "rve", "rve_100.yade.bin")
+    if not os.path.isfile(path):
+        os.makedirs(os.path.dirname(path), exist_ok=True)
+        prepare(path, 100)
+    return path
+
+
+@pytest.fixture(scope="session")
 def rve100(tmp_path_factory):
     return prepare(tmp_path_factory.mktemp("rve") / "rve_100.yade.bin", 100)
 

@@ -12,7 +12,7 @@ from tests.loose_path import FRACTION, PATH, STIFFNESS, direct_path, driver_path
 
 
 @in_fresh_process
-def test_an_rve_unloaded_past_zero_stress_is_loose_and_recovers_on_reloading():
+def test_an_rve_unloaded_past_zero_stress_is_loose_and_recovers_on_reloading(shipped_rve100):
     (s0, d0), rows = driver_path()
     p0 = -mean_and_deviatoric(s0)[0]
     s0_direct, direct = direct_path()

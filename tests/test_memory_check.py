@@ -60,12 +60,12 @@ def test_a_driver_fem_too_large_for_any_node_says_so():
         run.check_memory(triaxial(PACKING_2D), 1024, 8, dim=3, available=0.9 * fem, hosts=1)
 
 
-def test_the_2d_estimate_from_the_packing_file():
+def test_the_2d_estimate_from_the_packing_file(shipped_rve100):
     case = cases.load(os.path.join(ROOT, "cases", "tiny_elastic.toml"),
-                      ["material.type=rve", f"material.packing={PACKING_2D}"])
+                      ["material.type=rve", f"material.packing={shipped_rve100}"])
     fem, rves = need(case, 512, 4, 2)
     assert fem == run.BASE_BYTES + 512 * run.CELL_BYTES[2]
-    assert rves == 2048 * run.RVE_FILE_FACTOR * os.path.getsize(PACKING_2D)
+    assert rves == 2048 * run.RVE_FILE_FACTOR * os.path.getsize(shipped_rve100)
     run.check_memory(case, 512, 4, dim=2, available=1.01 * (fem + rves), hosts=1)
 
 

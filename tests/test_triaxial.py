@@ -143,9 +143,9 @@ def test_bad_input_names_the_key(tmp_path):
         build(f"problem.mesh_file={cylinder(tmp_path, n=3)}")  # odd: no vertex at the centre
 
 
-def test_a_2d_packing_for_the_3d_model_is_refused():
-    """The RVE material's dimension must be the model's: real YADE workers on the 2D packing."""
-    packing = os.path.join(ROOT, "rve", "rve_100.yade.bin")
+def test_a_2d_packing_for_the_3d_model_is_refused(rve60):
+    """The RVE material's dimension must be the model's: real YADE workers on a 2D packing."""
+    packing = rve60
     case = cases.load(CASE, ["problem.nx=2", "problem.ny=2", "problem.nz=1", "material.type=rve",
                              f"material.packing={packing}", "material.workers=1"])
     problem, model = run.build_problem(case)
