@@ -8,7 +8,8 @@ docs/paper/<case> (the make paper run: tolerance 0) as bench.paper_reference com
 relative L2 over the curve, peak, stress at 10 %, bands; beside the chaotic spread (the twin against
 the make paper run, docs/paper/reference.csv). Writes docs/adaptivity/runs.csv (a row a run),
 docs/adaptivity/<run>/active_share.csv (the share of active points per step) and the chart
-docs/adaptivity/chart.png.
+docs/adaptivity/chart.png. --reduced: the sweep on the reduced cases (REDUCED), reduced.csv;
+--cost: the grid's time and memory at 512, 8192 and 100,000 points, similarity_cost.csv.
 """
 import argparse
 import csv
