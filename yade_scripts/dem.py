@@ -323,16 +323,17 @@ def dem_steps_for(dstrain, k, min_steps):
     return max(int(min_steps), int(math.ceil(k * float(largest_component(dstrain)))))
 
 
-def apply_strain(dstrain, k, min_steps, steps=None):
+def apply_strain(dstrain, k, min_steps, steps=None, to_matrix=None):
     """Deform the periodic cell homogeneously by the Mandel strain increment over n steps
     (``steps``, or dem_steps_for), then take one step at rest. Returns the steps taken.
+    to_matrix: the Mandel vector's Matrix3 (default this 2D kernel's; the 3D kernel passes its own).
 
     Contact forces are computed from the positions of the step before, so right after n
     strained steps the stress has seen only (n-1)/n of the increment (half, for a 2-step
     Newton correction); the step at rest, with the velocity gradient back to zero, brings in
     the last part."""
     n = dem_steps_for(dstrain, k, min_steps) if steps is None else int(steps)
-    O.cell.velGrad = mandel_to_matrix3(np.asarray(dstrain) / (n * O.dt))
+    O.cell.velGrad = (to_matrix or mandel_to_matrix3)(np.asarray(dstrain) / (n * O.dt))
     run_steps(n)
     O.cell.velGrad = Matrix3.Zero
     run_steps(1)

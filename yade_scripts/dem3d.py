@@ -12,6 +12,7 @@ import math
 import numpy as np
 
 from multiscale.tensors import mandel_to_tensor, tensor4_to_mandel, tensor_to_mandel, voigt6_to_mandel
+from yade_scripts import dem
 from yade_scripts.dem import (O, YADE_VERSION, Matrix3, Vector3, contact_model, dem_steps_for,  # noqa: F401
                               engines, run_steps, stable_timestep, unbalanced_force, utils)
 
@@ -128,9 +129,4 @@ def apply_strain(dstrain, k, min_steps, steps=None):
     """Deform the periodic cell homogeneously by the Mandel strain increment over n steps
     (``steps``, or dem_steps_for), then take one step at rest (why: yade_scripts.dem.apply_strain).
     Returns the steps taken."""
-    n = dem_steps_for(dstrain, k, min_steps) if steps is None else int(steps)
-    O.cell.velGrad = mandel_to_matrix3(np.asarray(dstrain) / (n * O.dt))
-    run_steps(n)
-    O.cell.velGrad = Matrix3.Zero
-    run_steps(1)
-    return n + 1
+    return dem.apply_strain(dstrain, k, min_steps, steps, to_matrix=mandel_to_matrix3)
