@@ -12,7 +12,10 @@ docs/adaptivity/chart.png. --reduced: the sweep on the reduced cases (REDUCED), 
 --cost: the grid's time and memory at 512, 8192 and 100,000 points, similarity_cost.csv.
 --triaxial: the reduced 3D triaxial (cases/triaxial_rough.toml, 128 RVEs) at TRIAXIAL_TOLERANCE
 against its tolerance-0 run (make triaxial's runs/triaxial-rough, whose small files are kept in
-docs/adaptivity/triaxial-0/): triaxial.csv.
+docs/adaptivity/triaxial-0/): triaxial.csv. --footing: the refined footing to its bearing capacity
+(cases/footing_nq.toml, 1299 RVEs) at FOOTING_TOLERANCES and a twin (k + 1 %) against its committed
+tolerance-0 run (make footing-nq: docs/footing/nq, docs/footing/summary.json) and the coarse
+footing's cost (make footing: docs/footing/timing.csv): footing.csv.
 """
 import argparse
 import csv
@@ -25,6 +28,7 @@ import numpy as np
 
 from bench.common import ROOT, band_input, gauss_points, write_rows
 from multiscale import analysis, cases, report
+from multiscale.run import read_summary
 
 TOLERANCES = ("3e-4", "1e-3", "3e-3", "1e-2")
 OUT = os.path.join("docs", "adaptivity")
@@ -44,6 +48,12 @@ REDUCED_TOLERANCES = ("0", "twin", "3e-4", "1e-3", "3e-3", "1e-2")
 # the reduced smooth case, whose points all see one pressure, and repeat it bit for bit
 TWIN_K = 5.2e4
 TRIAXIAL_TOLERANCE = "3e-4"  # the paper-size case's that stayed nearest its spread
+FOOTING_TOLERANCES = ("twin", "3e-4", "1e-3")
+FOOTING_ORDER = ("0", "twin", "1e-4", "3e-4", "1e-3", "3e-3", "1e-2")
+FOOTING_TWIN_K = 1.01e5  # cases/footing_nq.toml's k + 1 %, as the coarse footing's spread run
+FOOTING_COLUMNS = ["tolerance", "files", "steps", "final_load", "wall_s", "dem_steps_total", "dem_work_ratio",
+                   "wall_ratio", "dem_over_coarse", "wall_over_coarse", "active_share_mean", "active_share_last", "transfers",
+                   "newton_iterations", "carried_steps", "l2", "ultimate_kpa", "ultimate", "band_cells"]
 
 
 def run_dir(case, tol, reduced=False):
@@ -75,7 +85,7 @@ def bands_of(folder, cache):
 
 def similarity_cost(sizes=(512, 8192, 100000), strain_size=3, repeats=3):
     """Time and peak memory of one regrouping (features and grid) at n points, on synthetic
-    states spread as a paper case's end: strains up to 10 %, stresses 0-4 p0."""
+    states spread as a paper case's end: strains up to 10 %, stresses 0-4 p0, increments up to 0.1 %."""
     import time
     import tracemalloc
     from multiscale import similarity
@@ -84,14 +94,15 @@ def similarity_cost(sizes=(512, 8192, 100000), strain_size=3, repeats=3):
         rng = np.random.default_rng(n)
         strain = rng.uniform(-0.1, 0.1, (n, strain_size))
         stress = rng.uniform(-4e5, 0.0, (n, strain_size))
+        increment = rng.uniform(-1e-3, 1e-3, (n, strain_size))
         p0, origin, eligible = np.full(n, 1e5), np.zeros(n, dtype=np.int64), np.ones(n, dtype=bool)
         best = np.inf
         for _ in range(repeats):
             t0 = time.perf_counter()
-            rep = similarity.groups(similarity.features(strain, stress, p0), origin, 5e-4, eligible)
+            rep = similarity.groups(similarity.features(strain, stress, p0, increment), origin, 5e-4, eligible)
             best = min(best, time.perf_counter() - t0)
         tracemalloc.start()
-        similarity.groups(similarity.features(strain, stress, p0), origin, 5e-4, eligible)
+        similarity.groups(similarity.features(strain, stress, p0, increment), origin, 5e-4, eligible)
         peak = tracemalloc.get_traced_memory()[1]
         tracemalloc.stop()
         rows.append({"points": n, "strain_size": strain_size, "seconds": f"{best:.3g}",
@@ -192,8 +203,72 @@ def triaxial(tol, compare_only=False):
     return row
 
 
+def footing_reference():
+    """The refined footing at tolerance 0 to where it levelled off (docs/footing/summary.json's
+    surcharge_nq, its curve docs/footing/nq/load_settlement.csv) and the coarse footing's cost
+    (docs/footing/timing.csv, its committed run: wall time and DEM steps)."""
+    with open(os.path.join(ROOT, "docs", "footing", "summary.json")) as f:
+        ref = json.load(f)["surcharge_nq"]
+    with open(os.path.join(ROOT, "docs", "footing", "nq", "load_settlement.csv"), newline="") as f:
+        rows = list(csv.DictReader(f))[:ref["steps"]]
+    per_step = {"settlement_ratio": np.array([float(r["settlement_ratio"]) for r in rows]),
+                "bearing_pressure": np.array([1e3 * float(r["bearing_pressure_kpa"]) for r in rows]),
+                "dem_steps_total": np.array([int(r["dem_steps"]) for r in rows]),
+                "wall_time_s": np.array([float(r["wall_time_s"]) for r in rows])}
+    with open(os.path.join(ROOT, "docs", "footing", "timing.csv"), newline="") as f:
+        coarse = next(r for r in csv.DictReader(f) if r["run"].startswith("runs/footing (committed"))
+    return ref, per_step, float(coarse["run_wall_s"]), int(coarse["dem_steps_accepted_steps"])
+
+
+def footing_run(tol):
+    """Run (or continue) the refined footing at a tolerance ("twin": 0 at FOOTING_TWIN_K); keep its
+    small files and the figures of where it levelled off (report.levelled_off, from its gauss.h5)."""
+    out, files = os.path.join("runs", f"adaptivity-footing-{tol}"), os.path.join(OUT, f"footing-{tol}")
+    cmd = [sys.executable, "-m", "multiscale", "run", "cases/footing_nq.toml", "--workers", "2", "--set",
+           f"material.dem_steps_per_strain={FOOTING_TWIN_K}" if tol == "twin" else f"material.similarity={tol}"]
+    cmd += ["--resume", out] if os.path.isfile(os.path.join(ROOT, out, "case.toml")) else ["--out", out]
+    subprocess.run(cmd, cwd=ROOT, check=True)
+    run = os.path.join(ROOT, out)
+    report.keep_run_files(run, os.path.join(ROOT, files))
+    rec = analysis.read_record(run)
+    s, _ = report.levelled_off(run, rec, rec["settlement_ratio"], rec["bearing_pressure"])
+    s.update(run=out, dem_steps_total=int(np.sum(rec["dem_steps_total"][:s["steps"]])),
+             active_share=[round(float(x), 4) for x in analysis.active_share(run)[:s["steps"]]],
+             transfers=sum(seg.get("transfers", 0) for seg in read_summary(run)["segments"]))
+    with open(os.path.join(ROOT, files, "footing.json"), "w") as f:
+        json.dump(s, f, indent=1)
+
+
+def footing_row(tol):
+    """A row of footing.csv: the refined footing at a tolerance ("0": its committed run; others: the
+    kept files of footing_run) to where it levelled off, against tolerance 0 and the coarse footing's cost."""
+    ref, ref_rec, coarse_wall, coarse_dem = footing_reference()
+    if tol == "0":
+        files, rec = os.path.join("docs", "footing", "nq"), ref_rec
+        s = dict(ref, dem_steps_total=int(ref_rec["dem_steps_total"].sum()), active_share=[1.0], transfers=0)
+    else:
+        files = os.path.join(OUT, f"footing-{tol}")
+        with open(os.path.join(ROOT, files, "footing.json")) as f:
+            s = json.load(f)
+        rec = analysis.read_record(os.path.join(ROOT, files))
+    curve = (np.asarray(rec["settlement_ratio"][:s["steps"]]), np.asarray(rec["bearing_pressure"][:s["steps"]]))
+    common = min(s["steps"], ref["steps"])  # the steps both ran (to where the first levelled off)
+    ratio = {k: float(np.sum(rec[k][:common]) / np.sum(ref_rec[k][:common])) for k in ("dem_steps_total", "wall_time_s")}
+    share = np.array(s["active_share"])
+    return {"tolerance": tol, "files": files, "steps": s["steps"], "final_load": round(s["final_load"], 4),
+            "wall_s": round(s["wall_time_s"]), "dem_steps_total": s["dem_steps_total"],
+            "dem_work_ratio": round(ratio["dem_steps_total"], 4), "wall_ratio": round(ratio["wall_time_s"], 4),
+            "dem_over_coarse": round(s["dem_steps_total"] / coarse_dem, 4),
+            "wall_over_coarse": round(s["wall_time_s"] / coarse_wall, 4),
+            "active_share_mean": round(float(share.mean()), 4), "active_share_last": round(float(share[-1]), 4),
+            "transfers": s["transfers"], "newton_iterations": s["newton_iterations"], "carried_steps": s["carried_steps"],
+            "l2": round(analysis.curve_errors((ref_rec["settlement_ratio"], ref_rec["bearing_pressure"]), curve)["l2"], 4), "ultimate_kpa": round(s["ultimate"] / 1e3, 1),
+            "ultimate": round(s["ultimate"] / ref["ultimate"] - 1, 4), "band_cells": s["band_cells"]}
+
+
 def chart():
-    """DEM work against the distance over the spread, from runs.csv and reduced.csv (those there are)."""
+    """DEM work against the distance over the spread, from runs.csv, reduced.csv and footing.csv
+    (those there are)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -210,6 +285,17 @@ def chart():
             size = "2 x 4, 100 disks" if name == "reduced.csv" else "paper size"
             ax.scatter(x, y, marker=mark, facecolors=fill, edgecolors="C0" if case == "smooth" else "C1",
                        color=None if fill else ("C0" if case == "smooth" else "C1"), label=f"{case}, {size}")
+            for r, xi, yi in zip(rs, x, y):
+                ax.annotate(r["tolerance"], (xi, yi), fontsize=7, xytext=(3, 3), textcoords="offset points")
+    path = os.path.join(ROOT, OUT, "footing.csv")
+    if os.path.isfile(path):  # the refined footing: its distance over its twin's
+        with open(path, newline="") as f:
+            rows = list(csv.DictReader(f))
+        twin = [float(r["l2"]) for r in rows if r["tolerance"] == "twin"]
+        rs = [r for r in rows if r["tolerance"] not in ("0", "twin")]
+        if twin and rs:
+            x, y = [float(r["dem_work_ratio"]) for r in rs], [float(r["l2"]) / twin[0] for r in rs]
+            ax.scatter(x, y, marker="^", color="C2", label="refined footing")
             for r, xi, yi in zip(rs, x, y):
                 ax.annotate(r["tolerance"], (xi, yi), fontsize=7, xytext=(3, 3), textcoords="offset points")
     ax.axhline(1.5, color="grey", ls="--", lw=0.8)
@@ -233,8 +319,19 @@ def main(argv=None):
                     f"at {', '.join(REDUCED_TOLERANCES)}: docs/adaptivity/reduced.csv")
     ap.add_argument("--triaxial", action="store_true", help="the reduced 3D triaxial (128 RVEs) at "
                     f"{TRIAXIAL_TOLERANCE} against its tolerance-0 run: docs/adaptivity/triaxial.csv")
+    ap.add_argument("--footing", nargs="*", metavar="TOL", help="the refined footing (1299 RVEs) at each TOL "
+                    f"(the committed: {', '.join(FOOTING_TOLERANCES)}; twin: k + 1 %%), then docs/adaptivity/footing.csv "
+                    "from those there are")
     a = ap.parse_args(argv)
     os.makedirs(os.path.join(ROOT, OUT), exist_ok=True)
+    if a.footing is not None:
+        for tol in () if a.compare_only else a.footing:
+            footing_run(tol)
+        rows = [footing_row(t) for t in FOOTING_ORDER
+                if t == "0" or os.path.isfile(os.path.join(ROOT, OUT, f"footing-{t}", "footing.json"))]
+        write_rows(os.path.join(OUT, "footing.csv"), rows, FOOTING_COLUMNS)
+        chart()
+        return
     if a.triaxial:
         write_rows(os.path.join(OUT, "triaxial.csv"), [triaxial(TRIAXIAL_TOLERANCE, a.compare_only)])
         return

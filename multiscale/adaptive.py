@@ -3,8 +3,10 @@ Similarity (material.similarity), points with the same history share one DEM run
 (material.surrogate_ratio), some points answered by a cheap model fitted to their own RVE.
 
 Similarity. A point is active, with its own DEM, or inactive, tied to an active associate whose
-strain and stress lay within the grid of multiscale.similarity when it was tied. An inactive
-point's RVE is not stepped; it answers from its associate's trial: its own committed stress plus
+strain, stress and last strain increment lay within the grid of multiscale.similarity when it was
+tied. No point is tied before the first step: until then none has an increment, and points that
+start alike but are strained apart (a footing's) would all be answered by one. An inactive point's
+RVE is not stepped; it answers from its associate's trial: its own committed stress plus
 the associate's stress increment plus the associate's tangent times the difference of their
 strain increments, with the associate's tangent. Its drift, the strain its path has taken apart
 from its associate's (the largest component of the increments' difference, summed over steps,
@@ -43,7 +45,7 @@ log = logging.getLogger("multiscale")
 
 HOLD = 5  # steps a reactivated point runs its own DEM before it may be tied again
 # the Similarity arrays of a checkpoint (in the RveMaterial's file, beside its own)
-SIMILARITY_KEYS = ("associate", "drift", "strain", "origin", "hold", "p0", "step_associate")
+SIMILARITY_KEYS = ("associate", "drift", "strain", "increment", "origin", "hold", "p0", "step_associate")
 SECANT_RANGE = (0.02, 1.0)  # the cheap model's fitted stiffness factor, bounded
 # the arrays of a checkpoint (in the RveMaterial's file, beside its own)
 STATE_KEYS = ("rve_stress", "secant", "rve_strain", "rve_tangent", "lag", "step_surrogate")
@@ -160,8 +162,9 @@ class Similarity(RveWrapper):
         self.associate = np.arange(n)  # the active point that answers for each (itself: active)
         self.drift = np.zeros(n)
         self.strain = np.zeros((n, self.strain_size))  # each point's accumulated strain
+        self.increment = np.zeros((n, self.strain_size))  # and its last committed increment
         self.origin = np.asarray(origin, dtype=np.int64).copy()
-        self.hold = np.zeros(n, dtype=np.int64)
+        self.hold = np.ones(n, dtype=np.int64)  # none tied before the first step
         self.p0 = similarity.initial_pressure(rve.initial_stress)
         self.changes = (0, 0, 0)  # (reactivated, tied, moved) at the last commit
         self._de = None
@@ -190,6 +193,7 @@ class Similarity(RveWrapper):
         tied = np.flatnonzero(~self.active)
         self.drift[tied] += largest_component(self._de[tied] - self._de[self.associate[tied]])
         self.strain += self._de
+        self.increment = self._de.copy()
         self.hold = np.maximum(self.hold - 1, 0)
         self._de = None
         self.step_associate = self.associate.copy()
@@ -224,7 +228,7 @@ class Similarity(RveWrapper):
         """Active points (not on hold) in one grid cell are tied to its lowest-index one, and the
         points tied to them follow, their drift grown by the distance."""
         active = self.active
-        feats = similarity.features(self.strain, self.stress, self.p0)
+        feats = similarity.features(self.strain, self.stress, self.p0, self.increment)
         rep = similarity.groups(feats, self.origin, similarity.COARSEN * self.tolerance, active & (self.hold == 0))
         tie = np.flatnonzero((rep >= 0) & (rep != np.arange(self.n_points)))
         if not tie.size:
@@ -254,8 +258,8 @@ class Similarity(RveWrapper):
         with np.load(os.path.join(directory, rve_material.STATE_FILE)) as z:
             missing = [k for k in SIMILARITY_KEYS if k not in z.files]
             if missing:
-                raise ValueError(f"checkpoint {directory} was written without material.similarity "
-                                 f"(no {', '.join(missing)}): resume it with the settings it ran with")
+                raise ValueError(f"checkpoint {directory} holds no {', '.join(missing)} of material.similarity "
+                                 "(written without it, or by an earlier version): resume it with the settings it ran with")
             for k in SIMILARITY_KEYS:
                 setattr(self, k, z[k].copy())
         self._de = None

@@ -1,9 +1,12 @@
 """Which Gauss points share one DEM run (material.similarity; multiscale.adaptive.Similarity):
 a grid in the space of each point's strain and stress history, numpy only and O(n log n).
 
-A point's features are its accumulated strain (Mandel) and its stress in strain units: a stress of
-its own |p0| counts as STRESS_SCALE of strain (dense sand under p0 gains about p0 of deviatoric
-stress over 1 % of axial strain before its peak). Points of one origin (the packing file they
+A point's features are its accumulated strain (Mandel), its stress in strain units (a stress of
+its own |p0| counts as STRESS_SCALE of strain: dense sand under p0 gains about p0 of deviatoric
+stress over 1 % of axial strain before its peak) and its last step's strain increment, counted
+INCREMENT_SCALE times: two points whose states agree but which are strained at different rates
+would part by the tolerance within a few steps, and a copied packing would then start from a
+state its point never had. Points of one origin (the packing file they
 started from) whose features fall in one grid cell of COARSEN x the tolerance form a group, and
 its lowest-index point answers for it. A grid is no similarity matrix: it never compares pairs
 (no n^2 time or memory), and two points astride a cell boundary stay apart however close.
@@ -14,11 +17,15 @@ from multiscale.tensors import largest_component, mean_and_deviatoric
 
 STRESS_SCALE = 0.01  # strain per |p0| of stress
 COARSEN = 0.5  # the grid cell, a fraction of the tolerance: a point joins a group only well within it
+# the last increment's weight: points in one cell strain at rates within COARSEN / INCREMENT_SCALE
+# of the tolerance a step of each other, and take ten steps or more to part by the tolerance
+INCREMENT_SCALE = 5.0
 
 
-def features(strain, stress, p0):
-    """(n, 2m) features of n points: accumulated strain and stress in strain units."""
-    return np.hstack([strain, stress * (STRESS_SCALE / np.abs(p0))[:, None]])
+def features(strain, stress, p0, increment):
+    """(n, 3m) features of n points: accumulated strain, stress in strain units and the last
+    step's strain increment, weighted."""
+    return np.hstack([strain, stress * (STRESS_SCALE / np.abs(p0))[:, None], INCREMENT_SCALE * increment])
 
 
 def initial_pressure(stress):

@@ -450,20 +450,30 @@ def test_triaxial_tables_are_the_benches_files():
     check_phrase(md, r"oedometric M = (\S+) E", [elastic["rough"][0]["oedometric_over_young"]], "docs/triaxial.md")
 
 
-def test_adaptivity_tables_are_its_csv_files():
-    md = text("docs/adaptivity.md")
+def check_adaptivity_tables(md, reduced, runs, where):
+    """The reduced and paper-size rows of a page against their csv files."""
     pct = lambda r, k: [100 * float(r[k])]  # noqa: E731
-    for r in read_csv(os.path.join(DOCS, "adaptivity", "reduced.csv")):
+    for r in read_csv(reduced):
         spread = [float(r["l2_over_spread"])] if r["tolerance"] != "twin" else None
         check_row(md, f"{r['case']} {r['tolerance']}", pct(r, "dem_work_ratio"), pct(r, "active_share_mean"),
-                  pct(r, "l2"), spread, pct(r, "peak"), pct(r, "stress_at_end"), where="reduced")
-    for r in read_csv(os.path.join(DOCS, "adaptivity", "runs.csv")):
+                  pct(r, "l2"), spread, pct(r, "peak"), pct(r, "stress_at_end"), where=f"{where} reduced")
+    for r in read_csv(runs):
         check_row(md, f"paper {r['case']} {r['tolerance']}", pct(r, "dem_work_ratio"), pct(r, "active_share_mean"),
                   [float(r["wall_s"]) / 60], pct(r, "l2"), [float(r["l2_over_spread"])], pct(r, "peak"),
-                  pct(r, "stress_at_10pc"), where="paper size")
+                  pct(r, "stress_at_10pc"), where=f"{where} paper size")
+
+
+def test_adaptivity_tables_are_its_csv_files():
+    md = text("docs/adaptivity.md")
+    check_adaptivity_tables(md, os.path.join(DOCS, "adaptivity", "reduced.csv"), os.path.join(DOCS, "adaptivity", "runs.csv"),
+                            "adaptivity.md")
+    history = os.path.join(DOCS, "history", "adaptivity")
+    check_adaptivity_tables(text("docs/history/adaptivity.md"), os.path.join(history, "first_rule_reduced.csv"),
+                            os.path.join(history, "first_rule_runs.csv"), "history/adaptivity.md")
+    pct = lambda r, k: [100 * float(r[k])]  # noqa: E731
     for r in read_csv(os.path.join(DOCS, "adaptivity", "answers_reduced_rough.csv")):
-        check_row(md, r["what"], pct(r, "dem_work_ratio"), pct(r, "active_share_mean"), pct(r, "l2"), pct(r, "peak"),
-                  where="answers")
+        check_row(text("docs/history/adaptivity.md"), r["what"], pct(r, "dem_work_ratio"), pct(r, "active_share_mean"),
+                  pct(r, "l2"), pct(r, "peak"), where="answers")
     for r in read_csv(os.path.join(DOCS, "adaptivity", "similarity_cost.csv")):
         check_row(md, f"{int(r['points']):,} points, {r['strain_size']} components".replace(",", " ", 1)
                   if int(r["points"]) >= 1000 else f"{r['points']} points, {r['strain_size']} components",
@@ -831,8 +841,8 @@ def test_rough_self_weight_footing_is_its_summary():
         [bearing.ngamma_rough_upper(float(c["phi_deg"])) for c in checks], rel=1e-5)
 
 
-def test_3d_similarity_row_is_its_csv():
-    md = text("docs/adaptivity.md")
+def test_3d_similarity_row_of_the_first_rule_is_its_csv():
+    md = text("docs/history/adaptivity.md")
     r = read_csv(os.path.join(DOCS, "adaptivity", "triaxial.csv"))[0]
     check_row(md, f"triaxial {r['tolerance']}", *([100 * float(r[k])] for k in ("dem_work_ratio", "active_share_mean",
                                                                                "active_share_last")),
@@ -863,3 +873,138 @@ def test_8192_startup_section_is_its_json():
     check_phrase(md, r"killed \(SIGKILL\) (\d+) s in", [d["killed_after_s"]], "triaxial_rves.md")
     check_phrase(md, r"took it to the end in (\d+) s", [d["resumed_wall_s"]], "triaxial_rves.md")
     check_phrase(md, r"Two runs of (\d+) steps", [d["steps"]], "triaxial_rves.md")
+
+
+def test_first_rule_footing_story_is_its_files():
+    md = text("docs/history/adaptivity.md")
+    history = os.path.join(DOCS, "history", "adaptivity")
+    run = columns(os.path.join(history, "first_rule_footing_to_2.8pc.csv"))
+    ref = columns(os.path.join(DOCS, "footing", "nq", "load_settlement.csv"))
+    sim = read_csv(os.path.join(history, "first_rule_footing_similarity.csv"))
+    check_phrase(md, r"one RVE answered for all (\d+) points in the first step, and the bearing pressure came out (\d+) "
+                     r"kPa against tolerance 0's (\d+) kPa",
+                 [json.load(open(os.path.join(DOCS, "footing", "nq", "footing_summary.json")))["dem_work_split"]["points"],
+                  run["bearing_pressure"][0] / 1e3,
+                  ref["bearing_pressure_kpa"][0]], "history/adaptivity.md")
+    assert run["dem_steps_total"][0] < 100 and int(sim[0]["active"]) == int(sim[0]["reactivated"]) + 1  # one RVE stepped
+    check_phrase(md, r"Then (\d+) points were reactivated at once", [int(sim[0]["reactivated"])], "history/adaptivity.md")
+    check_phrase(md, r"the pressure fell to (\d+) kPa at (\S+) % \(tolerance 0: (\d+) kPa\); reactivations went on at "
+                     r"(\d+), (\d+), (\d+) and (\d+) points", [run["bearing_pressure"][1] / 1e3, 100 * run["settlement_ratio"][1],
+                                                            ref["bearing_pressure_kpa"][1]] +
+                 [int(r["reactivated"]) for r in sim[1:5]], "history/adaptivity.md")
+    check_phrase(md, r"stopped at (\S+) % of B", [100 * run["settlement_ratio"][-1]], "history/adaptivity.md")
+
+
+def test_footing_similarity_table_is_its_csv():
+    md = text("docs/adaptivity.md")
+    label = {"0": "footing 0 (committed)", "twin": "footing twin (k + 1 %)"}
+    rows = read_csv(os.path.join(DOCS, "adaptivity", "footing.csv"))
+    assert rows[0]["tolerance"] == "0" and len(rows) >= 3
+    for r in rows:
+        pct = lambda k: [100 * float(r[k])]  # noqa: E731
+        check_row(md, label.get(r["tolerance"], f"footing {r['tolerance']}"), pct("dem_work_ratio"), [float(r["wall_s"])],
+                  pct("active_share_mean"), pct("active_share_last"), [int(r["transfers"])], pct("final_load"),
+                  [float(r["ultimate_kpa"])], pct("ultimate"), pct("l2"), [int(r["band_cells"])], pct("dem_over_coarse"),
+                  where="adaptivity.md footing")
+    summary = json.load(open(os.path.join(DOCS, "footing", "summary.json")))["surcharge_nq"]
+    assert float(rows[0]["ultimate_kpa"]) == pytest.approx(summary["ultimate"] / 1e3, abs=0.05)
+    check_phrase(md, r"DEM steps to (\S+) % \(of tolerance 0's\)", [100 * summary["final_load"]], "adaptivity.md footing")
+
+
+def test_footing_similarity_story_is_its_files():
+    md = text("docs/adaptivity.md")
+    runs = {t: columns(os.path.join(DOCS, "adaptivity", f"footing-{t}", "footing.csv")) for t in ("3e-4", "twin")}
+    shares = json.load(open(os.path.join(DOCS, "adaptivity", "footing-3e-4", "footing.json")))["active_share"]
+    ref = columns(os.path.join(DOCS, "footing", "nq", "load_settlement.csv"))
+    rows = {r["tolerance"]: r for r in read_csv(os.path.join(DOCS, "adaptivity", "footing.csv"))}
+    coarse = next(r for r in read_csv(os.path.join(DOCS, "footing", "timing.csv")) if r["run"].startswith("runs/footing (c"))
+    coarse_dem = float(coarse["dem_steps_accepted_steps"])
+    with open(os.path.join(ROOT, "cases", "footing.toml"), "rb") as f:
+        loading = tomllib.load(f)["loading"]
+    n = round(loading["target"] / loading["increment"])  # the coarse footing's steps
+    assert shares[0] == 1.0 and runs["3e-4"]["bearing_pressure"][0] == pytest.approx(1e3 * ref["bearing_pressure_kpa"][0], rel=1e-5)
+    check_phrase(md, r"every point active: (\S+) kPa in both. Then (\S+) % of the points stayed active",
+                 [ref["bearing_pressure_kpa"][0], 100 * shares[1]], "adaptivity.md footing")
+    check_phrase(md, r"to (\S+) % at the end. Over the (\d+) steps tolerance 0 ran, the run took (\S+) % of its DEM steps, and "
+                     r"its curve lay (\S+) % \(L2\) from it where the twin's lay (\S+) %: (\S+) × the spread",
+                 [100 * shares[-1], int(rows["0"]["steps"]), 100 * float(rows["3e-4"]["dem_work_ratio"]),
+                  100 * float(rows["3e-4"]["l2"]), 100 * float(rows["twin"]["l2"]),
+                  float(rows["3e-4"]["l2"]) / float(rows["twin"]["l2"])], "adaptivity.md footing")
+    check_phrase(md, r"levelled off at (\S+) % of B \(tolerance 0: (\S+) %, the twin: (\S+) %\), (\S+) % higher, with a shear "
+                     r"zone of (\d+) cells against (\d+)", [100 * float(rows[t]["final_load"]) for t in ("3e-4", "0", "twin")] +
+                 [100 * float(rows["3e-4"]["ultimate"]), int(rows["3e-4"]["band_cells"]), int(rows["0"]["band_cells"])],
+                 "adaptivity.md footing")
+    lo, hi = 22, 36  # steps 23-36: both runs alone on the machine
+    wall = {t: runs[t]["wall_time_s"][lo:hi].sum() for t in runs}
+    dem = {t: runs[t]["dem_steps_total"][lo:hi].sum() for t in runs}
+    check_phrase(md, r"over steps (\d+)–(\d+), which both ran with the machine to themselves, the run at 3·10⁻⁴ took (\d+) s and "
+                     r"the twin (\d+) s \((\d+) %\), for (\d+) % of the DEM steps",
+                 [lo + 1, hi, wall["3e-4"], wall["twin"], 100 * wall["3e-4"] / wall["twin"], 100 * dem["3e-4"] / dem["twin"]],
+                 "adaptivity.md footing")
+    check_phrase(md, r"To the coarse footing's (\S+) % of B \((\d+) steps\), the refined one at 3·10⁻⁴ took (\d+) % of the coarse "
+                     r"footing's DEM steps \(tolerance 0: (\d+) %\), and to where it levelled off (\d+) %",
+                 [100 * loading["target"], n, 100 * runs["3e-4"]["dem_steps_total"][:n].sum() / coarse_dem,
+                  100 * ref["dem_steps"][:n].sum() / coarse_dem, 100 * float(rows["3e-4"]["dem_over_coarse"])],
+                 "adaptivity.md footing")
+
+
+def test_adaptivity_findings_are_its_files():
+    md = text("docs/adaptivity.md")
+    runs = {(r["case"], r["tolerance"]): r for r in read_csv(os.path.join(DOCS, "adaptivity", "runs.csv"))}
+    reduced = {(r["case"], r["tolerance"]): r for r in read_csv(os.path.join(DOCS, "adaptivity", "reduced.csv"))}
+    first = {(r["case"], r["tolerance"]): r for r in read_csv(os.path.join(DOCS, "history", "adaptivity", "first_rule_runs.csv"))}
+    share = {k: columns(os.path.join(DOCS, "adaptivity", f"{k[0]}-{k[1]}", "active_share.csv"))["active_share"] for k in runs}
+    rough = runs[("rough", "3e-4")]
+    check_phrase(md, r"for a fifth of the DEM work.\*\* (\S+) % of the DEM steps at (\S+) × the spread, its peak and stress at 10 % "
+                     r"within (\S+) % and (\S+) %", [100 * float(rough["dem_work_ratio"]), float(rough["l2_over_spread"]),
+                                                    abs(100 * float(rough["peak"])), abs(100 * float(rough["stress_at_10pc"]))], "adaptivity.md")
+    paper = columns(os.path.join(PAPER, "rough", "platen.csv"))["wall_time_s"].sum()
+    check_phrase(md, r"Its steps took (\d+) s where `make paper`'s rough run's took (\d+) s \((\d+) %\)",
+                 [float(rough["wall_s"]), paper, 100 * float(rough["wall_s"]) / paper], "adaptivity.md")
+    r = share[("rough", "3e-4")]
+    rise, full = int(np.argmax(r[1:20])) + 1, int(np.argmax(r[1:] == 1.0)) + 1  # the band forms; all active again
+    check_phrase(md, r"After the first step (\S+) % of the points were active .* the share rose to (\S+) % by step (\d+) as the band "
+                     r"formed, fell to (\S+) % as the points outside it unloaded alike, and was (\S+)–100 % from step (\d+) \((\S+) %\) on",
+                 [100 * r[1], 100 * r[rise], rise + 1, 100 * r[rise:full].min(), 100 * r[full:].min(), full + 1, 0.1 * (full + 1)],
+                 "adaptivity.md")
+    alone = {t: next(i for i in range(1, 100) if share[("smooth", t)][i] > 2.5 / 512) for t in ("3e-4", "1e-3")}
+    check_phrase(md, r"at 3·10⁻⁴ to step (\d+) \((\S+) %\), at 10⁻³ to step (\d+), past the peak",
+                 [alone["3e-4"], 0.1 * alone["3e-4"], alone["1e-3"]], "adaptivity.md")
+    check_phrase(md, r"\(at 3·10⁻⁴, (\S+) % of the points active by step (\d+)\): (\S+) × the spread at 3·10⁻⁴ \(the band at (\d+)° "
+                     r"as `make paper`'s\), (\S+) × at 10⁻³ with two bands at (\d+)° and (\d+)° where `make paper` has one at (\d+)°",
+                 [100 * share[("smooth", "3e-4")][28], 29, float(runs[("smooth", "3e-4")]["l2_over_spread"]),
+                  float(runs[("smooth", "3e-4")]["inclinations_deg"].split()[0]), float(runs[("smooth", "1e-3")]["l2_over_spread"])] +
+                 [float(x) for x in runs[("smooth", "1e-3")]["inclinations_deg"].replace("vs", "").split()], "adaptivity.md")
+    big = [reduced[("smooth", t)] for t in ("1e-3", "3e-3", "1e-2")]
+    assert all(float(b["active_share_last"]) == pytest.approx(1 / 32, abs=1e-4) for b in big)
+    check_phrase(md, r"at 10⁻³ and above, (\S+)–(\S+) % of the DEM steps, (\S+)–(\S+) × the spread",
+                 [100 * min(float(b["dem_work_ratio"]) for b in big), 100 * max(float(b["dem_work_ratio"]) for b in big),
+                  min(float(b["l2_over_spread"]) for b in big), max(float(b["l2_over_spread"]) for b in big)], "adaptivity.md")
+    last = [float(runs[k]["active_share_last"]) for k in (("smooth", "3e-4"), ("rough", "3e-4"), ("smooth", "1e-3"))]
+    check_phrase(md, r"(\S+)–(\S+) % of the points were active at the end of each paper-size run", [100 * min(last), 100 * max(last)],
+                 "adaptivity.md")
+    r1 = runs[("rough", "1e-3")]
+    s1 = share[("rough", "1e-3")]
+    tied_from = next(i for i in range(20, 100) if (s1[i:] < 0.51).all())
+    check_phrase(md, r"At 10⁻³ the rough case ran (\S+) % of the DEM steps at (\S+) × the spread, its peak and stress at 10 % within "
+                     r"(\S+) % and (\S+) %, both bands in place, its steps in (\d+) s \((\d+) % of `make paper`'s\): half its points, "
+                     r"those outside the bands, stayed tied from step (\d+) to the end",
+                 [100 * float(r1["dem_work_ratio"]), float(r1["l2_over_spread"]), abs(100 * float(r1["peak"])),
+                  abs(100 * float(r1["stress_at_10pc"])), float(r1["wall_s"]), 100 * float(r1["wall_s"]) / paper, tied_from + 1],
+                 "adaptivity.md")
+    assert r1["inclinations_deg"].split(" vs ")[0] == r1["inclinations_deg"].split(" vs ")[1]
+    r3, r2 = reduced[("rough", "3e-3")], reduced[("rough", "1e-2")]
+    check_phrase(md, r"3·10⁻³ and 10⁻² moved the peak by (\d+) % and (\d+) %", [100 * float(r3["peak"]), 100 * float(r2["peak"])],
+                 "adaptivity.md")
+    check_phrase(md, r"\(3·10⁻³: (\d+) % of the steps with (\S+) % of the points active\)",
+                 [100 * float(r3["dem_work_ratio"]), 100 * float(r3["active_share_mean"])], "adaptivity.md")
+    check_phrase(md, r"\(first rule: smooth 3·10⁻⁴ (\S+) % of the steps at (\S+) ×, rough (\S+) % at (\S+) ×\)",
+                 [100 * float(first[("smooth", "3e-4")]["dem_work_ratio"]), float(first[("smooth", "3e-4")]["l2_over_spread"]),
+                  100 * float(first[("rough", "3e-4")]["dem_work_ratio"]), float(first[("rough", "3e-4")]["l2_over_spread"])],
+                 "adaptivity.md")
+    old = columns(os.path.join(DOCS, "history", "adaptivity", "first_rule_footing_to_2.8pc.csv"))["bearing_pressure"]
+    ref = columns(os.path.join(DOCS, "footing", "nq", "load_settlement.csv"))["bearing_pressure_kpa"] * 1e3
+    tri = {t: columns(os.path.join(DOCS, "adaptivity", f"triaxial-{t}", "triaxial.csv"))["axial_stress"] for t in ("0", "3e-4")}
+    check_phrase(md, r"the footing's first two steps were (\d+) % and (\d+) % off, the 3D triaxial's second (\d+) % high",
+                 [100 * abs(old[0] / ref[0] - 1), 100 * abs(old[1] / ref[1] - 1), 100 * (tri["3e-4"][1] / tri["0"][1] - 1)],
+                 "adaptivity.md")

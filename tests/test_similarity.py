@@ -62,12 +62,17 @@ def test_fewest_moves_take_the_dearest_share_down_and_move_little():
     assert fewest_moves(cost, parts) == moves  # the same costs, the same moves
 
 
-def test_stress_counts_in_strain_units_of_the_initial_pressure():
+def test_stress_counts_in_strain_units_of_the_initial_pressure_and_the_increment_weighted():
     strain = np.zeros((2, 3))
     stress = np.array([[-1e5, -1e5, 0.0], [-2e5, -2e5, 0.0]])
+    increment = np.array([[1e-4, 0.0, 0.0], [2e-4, 0.0, 0.0]])
     p0 = similarity.initial_pressure(stress)
-    f = similarity.features(strain, stress, p0)
-    np.testing.assert_allclose(f[:, 3:], -similarity.STRESS_SCALE * np.array([[1, 1, 0], [1, 1, 0]]))
+    f = similarity.features(strain, stress, p0, increment)
+    np.testing.assert_allclose(f[:, 3:6], -similarity.STRESS_SCALE * np.array([[1, 1, 0], [1, 1, 0]]))
+    np.testing.assert_allclose(f[:, 6:], similarity.INCREMENT_SCALE * increment)
+    # points alike but strained apart by a tenth of a tolerance 1e-3 a step fall in cells of their own
+    rep = similarity.groups(f, np.zeros(2, dtype=np.int64), similarity.COARSEN * 1e-3, np.ones(2, dtype=bool))
+    assert list(rep) == [0, 1]
 
 
 @in_fresh_process
@@ -89,6 +94,27 @@ def test_a_copied_packing_answers_as_its_source(rve60):
             copy_packings(m, [0], [3])
 
 
+@in_fresh_process
+def test_points_tie_on_one_state_and_rate_only_after_a_step_and_part_past_the_tolerance(rve60):
+    """No point is tied before the first step; points of one state strained alike are tied, one
+    strained faster is not; a tied point strained away past the tolerance takes its associate's
+    packing and runs its own DEM again."""
+    from multiscale.adaptive import HOLD, Similarity
+    from multiscale.rve import RveMaterial
+    with RveMaterial(rve60, 4, workers=2) as rve:
+        m = Similarity(rve, 2e-4, np.zeros(4, dtype=np.int64))
+        assert m.active.all()
+        de = np.tile([0.0, -1e-4, 0.0], (4, 1))
+        m.evaluate(de * np.array([[1.0], [1.0], [1.0], [3.0]]))
+        m.commit()
+        assert list(m.associate) == [0, 0, 0, 3] and m.changes == (0, 2, 0)
+        stress, _ = m.evaluate(de * np.array([[1.0], [1.0], [4.0], [3.0]]))  # point 2 drifts 3e-4
+        np.testing.assert_allclose(stress[1], stress[0], rtol=1e-12)  # by its associate's answer
+        m.commit()
+        assert list(m.associate) == [0, 0, 2, 3] and m.changes[0] == 1 and m.hold[2] == HOLD
+        np.testing.assert_array_equal(rve.stress[2], rve.stress[0])  # its associate's packing and stress
+
+
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory, rve60):
     d = tmp_path_factory.mktemp("similarity")
@@ -106,15 +132,14 @@ def test_one_or_two_workers_give_the_same_run(runs):
     same_history(runs[1][1], runs[2][1])
 
 
-def test_points_are_tied_and_reactivated_and_the_output_says_which(runs):
+def test_points_are_tied_after_the_first_step_and_the_output_says_which(runs):
     _, out = runs[2]
     with h5py.File(out / "gauss.h5") as f:
         active = np.array([f[s]["active"][()] for s in sorted(f)])
         steps = np.array([f[s]["dem_steps"][()] for s in sorted(f)])
-    assert active.shape == (6, 32) and 0 < active.mean() < 1
+    assert active.shape == (6, 32) and active[0].all() and 0 < active[1:].mean() < 1
     assert np.all(steps[active == 0] == 0) and np.all(steps[active == 1] > 0)
-    log = (out / "run.log").read_text()
-    assert "points active" in log and any(int(n) > 0 for n in __import__("re").findall(r"(\d+) reactivated", log))
+    assert "points active" in (out / "run.log").read_text()
     # the platen stress still rises from the confinement, as a full run's does
     stress = [-float(r["platen_stress"]) for r in rows(out / "platen.csv")]
     assert stress[0] > 1.05e5 and stress[-1] > stress[0]
@@ -156,7 +181,9 @@ def test_a_killed_worker_costs_steps_and_the_run_is_bitwise_the_undisturbed_one(
 
 def test_active_points_dealt_by_cost_each_step_move_packings_and_resume_bitwise(tmp_path, rve60):
     case = tmp_path / "balanced.toml"
-    case.write_text(CASE.format(packing=rve60, workers=2).replace("[output]", "rebalance = true\n[output]"))
+    # a tolerance at which more points than the mirror images are tied, unevenly over the workers
+    case.write_text(CASE.format(packing=rve60, workers=2).replace("[output]", "rebalance = true\n[output]")
+                    .replace("similarity = 2e-4", "similarity = 2e-3"))
     full, part = tmp_path / "full", tmp_path / "part"
     assert run_cli(str(case), "--out", str(full)).returncode == 0
     import re
