@@ -478,8 +478,8 @@ def test_adaptivity_tables_are_its_csv_files():
         check_row(md, f"{int(r['points']):,} points, {r['strain_size']} components".replace(",", " ", 1)
                   if int(r["points"]) >= 1000 else f"{r['points']} points, {r['strain_size']} components",
                   [float(r["seconds"])], [float(r["peak_mb"])], [float(r["n2_matrix_mb"])], where="cost")
-    for r in read_csv(os.path.join(DOCS, "scaling", "model_adaptivity-rough-1e-3.csv")):
-        check_row(md, f"{r['rves']} on {r['workers']}", *([100 * float(r[k])] for k in (
+    for r in read_csv(os.path.join(history, "first_rule_model_adaptivity-rough-1e-3.csv")):
+        check_row(text("docs/history/adaptivity.md"), f"{r['rves']} on {r['workers']}", *([100 * float(r[k])] for k in (
             "efficiency_static", "efficiency_balanced", "efficiency_moved", "efficiency_bound")), where="scale")
 
 
@@ -941,10 +941,19 @@ def test_footing_similarity_story_is_its_files():
                      r"the twin (\d+) s \((\d+) %\), for (\d+) % of the DEM steps",
                  [lo + 1, hi, wall["3e-4"], wall["twin"], 100 * wall["3e-4"] / wall["twin"], 100 * dem["3e-4"] / dem["twin"]],
                  "adaptivity.md footing")
-    check_phrase(md, r"To the coarse footing's (\S+) % of B \((\d+) steps\), the refined one at 3·10⁻⁴ took (\d+) % of the coarse "
-                     r"footing's DEM steps \(tolerance 0: (\d+) %\), and to where it levelled off (\d+) %",
+    runs["1e-3"] = columns(os.path.join(DOCS, "adaptivity", "footing-1e-3", "footing.csv"))
+    check_phrase(md, r"To the coarse footing's (\S+) % of B \((\d+) steps\), the refined one took (\d+) % of the coarse footing's DEM "
+                     r"steps at 3·10⁻⁴, (\d+) % at 10⁻³ \(tolerance 0: (\d+) %\); to where it levelled off, (\d+) % and (\d+) %",
                  [100 * loading["target"], n, 100 * runs["3e-4"]["dem_steps_total"][:n].sum() / coarse_dem,
-                  100 * ref["dem_steps"][:n].sum() / coarse_dem, 100 * float(rows["3e-4"]["dem_over_coarse"])],
+                  100 * runs["1e-3"]["dem_steps_total"][:n].sum() / coarse_dem, 100 * ref["dem_steps"][:n].sum() / coarse_dem,
+                  100 * float(rows["3e-4"]["dem_over_coarse"]), 100 * float(rows["1e-3"]["dem_over_coarse"])],
+                 "adaptivity.md footing")
+    wide = json.load(open(os.path.join(DOCS, "adaptivity", "footing-1e-3", "footing.json")))["active_share"]
+    check_phrase(md, r"At 10⁻³ the far field tied in larger groups: (\S+) % of the points active after the first step, (\S+) % at the "
+                     r"end, (\S+) % of the DEM steps; but the curve lay (\S+) × the spread from tolerance 0's and the ultimate pressure "
+                     r"(\S+) % above it",
+                 [100 * wide[1], 100 * wide[-1], 100 * float(rows["1e-3"]["dem_work_ratio"]),
+                  float(rows["1e-3"]["l2"]) / float(rows["twin"]["l2"]), 100 * float(rows["1e-3"]["ultimate"])],
                  "adaptivity.md footing")
 
 
