@@ -137,6 +137,8 @@ def distances(folder, base, files):
     n = gauss_points(folder)
     rec, ref_rec = report.run_record(folder, n), report.run_record(base, n)
     curve, ref = analysis.load_curve(folder), analysis.load_curve(base)
+    steps, ref_steps = (analysis.read_record(f)["dem_steps_total"] for f in (folder, base))
+    common = min(len(steps), len(ref_steps))  # the DEM work over the steps both ran
     err = analysis.curve_errors(ref, curve)
     end = min(curve[0][-1], ref[0][-1])
     s_end = float(np.interp(end, *curve)) / float(np.interp(end, *ref)) - 1
@@ -150,7 +152,7 @@ def distances(folder, base, files):
         segments = json.load(f)["segments"]
     return {"files": files, "steps": len(curve[0]), "wall_s": round(rec["wall_time_s"]),
             "dem_steps_total": int(rec["dem_steps_total"]), "dem_passes_per_step": round(rec["dem_passes_per_step"], 3),
-            "dem_work_ratio": round(rec["dem_steps_total"] / ref_rec["dem_steps_total"], 4),
+            "dem_work_ratio": round(float(np.sum(steps[:common]) / np.sum(ref_steps[:common])), 4),
             "active_share_mean": round(float(share.mean()), 4), "active_share_last": round(float(share[-1]), 4),
             "transfers": sum(seg.get("transfers", 0) for seg in segments),
             "moves": sum(seg.get("moves", 0) for seg in segments),
@@ -185,15 +187,16 @@ def compare_reduced(case):
     return rows
 
 
-def triaxial(tol, compare_only=False):
-    """The reduced 3D triaxial at a tolerance against its tolerance-0 run: a row of triaxial.csv."""
+def triaxial(tol, compare_only=False, target=None):
+    """The reduced 3D triaxial at a tolerance (to target, the case's 10 % unless given: a resume may
+    take it further) against its tolerance-0 run: a row of triaxial.csv."""
     base, files = os.path.join(OUT, "triaxial-0"), os.path.join(OUT, f"triaxial-{tol}")
     if os.path.isfile(os.path.join(ROOT, "runs", "triaxial-rough", "case.toml")):
         report.keep_run_files(os.path.join(ROOT, "runs", "triaxial-rough"), os.path.join(ROOT, base))
     out = os.path.join("runs", f"adaptivity-triaxial-{tol}")
     if not compare_only:
         cmd = [sys.executable, "-m", "multiscale", "run", "cases/triaxial_rough.toml", "--workers", "2",
-               "--set", f"material.similarity={tol}"]
+               "--set", f"material.similarity={tol}"] + (["--set", f"loading.target={target}"] if target else [])
         cmd += ["--resume", out] if os.path.isfile(os.path.join(ROOT, out, "case.toml")) else ["--out", out]
         subprocess.run(cmd, cwd=ROOT, check=True)
         report.keep_run_files(os.path.join(ROOT, out), os.path.join(ROOT, files))
@@ -319,6 +322,7 @@ def main(argv=None):
                     f"at {', '.join(REDUCED_TOLERANCES)}: docs/adaptivity/reduced.csv")
     ap.add_argument("--triaxial", action="store_true", help="the reduced 3D triaxial (128 RVEs) at "
                     f"{TRIAXIAL_TOLERANCE} against its tolerance-0 run: docs/adaptivity/triaxial.csv")
+    ap.add_argument("--target", type=float, help="with --triaxial: run it to this axial strain (a later call goes on)")
     ap.add_argument("--footing", nargs="*", metavar="TOL", help="the refined footing (1299 RVEs) at each TOL "
                     f"(the committed: {', '.join(FOOTING_TOLERANCES)}; twin: k + 1 %%), then docs/adaptivity/footing.csv "
                     "from those there are")
@@ -333,7 +337,7 @@ def main(argv=None):
         chart()
         return
     if a.triaxial:
-        write_rows(os.path.join(OUT, "triaxial.csv"), [triaxial(TRIAXIAL_TOLERANCE, a.compare_only)])
+        write_rows(os.path.join(OUT, "triaxial.csv"), [triaxial(TRIAXIAL_TOLERANCE, a.compare_only, a.target)])
         return
     if a.cost:
         write_rows(os.path.join(OUT, "similarity_cost.csv"), similarity_cost() + similarity_cost(strain_size=6))

@@ -843,18 +843,20 @@ def test_rough_self_weight_footing_is_its_summary():
 
 def test_3d_similarity_row_of_the_first_rule_is_its_csv():
     md = text("docs/history/adaptivity.md")
-    r = read_csv(os.path.join(DOCS, "adaptivity", "triaxial.csv"))[0]
+    history = os.path.join(DOCS, "history", "adaptivity")
+    r = read_csv(os.path.join(history, "first_rule_triaxial.csv"))[0]
     check_row(md, f"triaxial {r['tolerance']}", *([100 * float(r[k])] for k in ("dem_work_ratio", "active_share_mean",
                                                                                "active_share_last")),
               [float(r["transfers"])], *([100 * float(r[k])] for k in ("l2", "peak", "stress_at_10pc")),
               where="adaptivity.md")
-    share = columns(os.path.join(DOCS, "adaptivity", "triaxial-3e-4", "active_share.csv"))["active_share"]
+    share = columns(os.path.join(history, "first_rule_triaxial-3e-4", "active_share.csv"))["active_share"]
     alone = int(np.argmax(share > 1.5 / 128))  # steps in which one RVE answered for all
     assert (share[:alone] == share[0]).all() and share[0] == pytest.approx(1 / 128, abs=1e-4)
     check_phrase(md, r"one RVE answered for all in the first (\d+) steps", [alone], "adaptivity.md")
     check_phrase(md, r"after step (\d+), (\S+) % of the points were active again", [alone + 1, 100 * share[alone]],
                  "adaptivity.md")
-    sim, ref = (columns(os.path.join(DOCS, "adaptivity", f"triaxial-{t}", "triaxial.csv")) for t in ("3e-4", "0"))
+    sim, ref = (columns(os.path.join(d, "triaxial.csv")) for d in (os.path.join(history, "first_rule_triaxial-3e-4"),
+                                                                   os.path.join(DOCS, "adaptivity", "triaxial-0")))
     low = int(np.argmin(-sim["axial_stress"][:10]))
     check_phrase(md, r"jumped to (\d+) kPa at (\S+) % \(tolerance 0: (\d+) kPa\) and fell to (\d+) kPa at (\S+) %",
                  [-sim["axial_stress"][1] / 1e3, 100 * sim["axial_strain"][1], -ref["axial_stress"][1] / 1e3,
@@ -964,7 +966,7 @@ def test_adaptivity_findings_are_its_files():
     first = {(r["case"], r["tolerance"]): r for r in read_csv(os.path.join(DOCS, "history", "adaptivity", "first_rule_runs.csv"))}
     share = {k: columns(os.path.join(DOCS, "adaptivity", f"{k[0]}-{k[1]}", "active_share.csv"))["active_share"] for k in runs}
     rough = runs[("rough", "3e-4")]
-    check_phrase(md, r"for a fifth of the DEM work.\*\* (\S+) % of the DEM steps at (\S+) × the spread, its peak and stress at 10 % "
+    check_phrase(md, r"saves a fifth of the DEM work.\*\* (\S+) % of the DEM steps at (\S+) × the spread, its peak and stress at 10 % "
                      r"within (\S+) % and (\S+) %", [100 * float(rough["dem_work_ratio"]), float(rough["l2_over_spread"]),
                                                     abs(100 * float(rough["peak"])), abs(100 * float(rough["stress_at_10pc"]))], "adaptivity.md")
     paper = columns(os.path.join(PAPER, "rough", "platen.csv"))["wall_time_s"].sum()
@@ -1013,7 +1015,26 @@ def test_adaptivity_findings_are_its_files():
                  "adaptivity.md")
     old = columns(os.path.join(DOCS, "history", "adaptivity", "first_rule_footing_to_2.8pc.csv"))["bearing_pressure"]
     ref = columns(os.path.join(DOCS, "footing", "nq", "load_settlement.csv"))["bearing_pressure_kpa"] * 1e3
-    tri = {t: columns(os.path.join(DOCS, "adaptivity", f"triaxial-{t}", "triaxial.csv"))["axial_stress"] for t in ("0", "3e-4")}
+    tri = {t: columns(os.path.join(d, "triaxial.csv"))["axial_stress"] for t, d in (
+        ("0", os.path.join(DOCS, "adaptivity", "triaxial-0")), ("3e-4", os.path.join(DOCS, "history", "adaptivity", "first_rule_triaxial-3e-4")))}
     check_phrase(md, r"the footing's first two steps were (\d+) % and (\d+) % off, the 3D triaxial's second (\d+) % high",
                  [100 * abs(old[0] / ref[0] - 1), 100 * abs(old[1] / ref[1] - 1), 100 * (tri["3e-4"][1] / tri["0"][1] - 1)],
                  "adaptivity.md")
+
+
+def test_3d_similarity_of_the_present_rule_is_its_files():
+    md = text("docs/adaptivity.md")
+    r = read_csv(os.path.join(DOCS, "adaptivity", "triaxial.csv"))[0]
+    pct = lambda k: [100 * float(r[k])]  # noqa: E731
+    check_row(md, f"triaxial {r['tolerance']}", [int(r["steps"])], pct("dem_work_ratio"), pct("active_share_mean"),
+              pct("active_share_last"), [int(r["transfers"])], pct("l2"), pct("peak"), pct("stress_at_10pc"), where="adaptivity.md 3D")
+    sim, ref = (columns(os.path.join(DOCS, "adaptivity", f"triaxial-{t}", "triaxial.csv")) for t in ("3e-4", "0"))
+    share = columns(os.path.join(DOCS, "adaptivity", "triaxial-3e-4", "active_share.csv"))["active_share"]
+    n = int(r["steps"])
+    assert sim["axial_stress"][0] == ref["axial_stress"][0] and share[0] == 1.0
+    assert float(r["dem_work_ratio"]) == pytest.approx(sim["dem_steps_total"][:n].sum() / ref["dem_steps_total"][:n].sum(), abs=1e-4)
+    check_phrase(md, r"so far to (\d+) % \(", [100 * sim["axial_strain"][-1]], "adaptivity.md 3D")
+    check_phrase(md, r"the first step is tolerance 0's own \((\S+) kPa in both\); after it (\d+) of the (\d+) points were tied",
+                 [-ref["axial_stress"][0] / 1e3, round(128 * (1 - share[1])), 128], "adaptivity.md 3D")
+    check_phrase(md, r"the curve lies (\S+) % \(L2\) from tolerance 0's, for (\S+) % of its DEM steps",
+                 pct("l2") + pct("dem_work_ratio"), "adaptivity.md 3D")
