@@ -44,8 +44,7 @@ REDUCED = ["problem.nx=2", "problem.ny=4", "material.packing=rve/rve_100.yade.bi
            "output.fields_every=0", "output.checkpoint_every=10"]
 REDUCED_TOLERANCES = ("0", "twin", "3e-4", "1e-3", "3e-3", "1e-2")
 # the twin: k = 5.2e4 against the case files' 5e4, one more DEM step per load step (52 against 51), a
-# change with no physical meaning; the paper's twins (+1 %, docs/paper.md) take the same 51 steps on
-# the reduced smooth case, whose points all see one pressure, and repeat it bit for bit
+# change with no physical meaning, larger than the paper's k + 1 % so that it moves every step's count
 TWIN_K = 5.2e4
 TRIAXIAL_TOLERANCE = "3e-4"  # the paper-size case's that stayed nearest its spread
 FOOTING_TOLERANCES = ("twin", "3e-4", "1e-3")
