@@ -183,7 +183,8 @@ def rough_mechanism(phi_deg, half_width, wedge_deg, fan_deg, gamma=0.0, q=0.0, b
                            centre - edge - ((centre - edge) @ ray) * ray, phi)
         if v is None:
             return math.inf
-        power += gamma * 0.5 * abs(np.cross(p0 - edge, p1 - edge)) * v[1]
+        a, c = p0 - edge, p1 - edge  # the slice's area: half the cross product (numpy 2 drops np.cross in 2D)
+        power += gamma * 0.5 * abs(a[0] * c[1] - a[1] * c[0]) * v[1]
     power += q * (points[-1][0] - b) * v[1]  # the surcharge beside the footing
     return -power / b
 
