@@ -1023,6 +1023,7 @@ def test_adaptivity_findings_are_its_files():
 
 
 def test_3d_similarity_of_the_present_rule_is_its_files():
+    from multiscale.analysis import friction_angle
     md = text("docs/adaptivity.md")
     r = read_csv(os.path.join(DOCS, "adaptivity", "triaxial.csv"))[0]
     pct = lambda k: [100 * float(r[k])]  # noqa: E731
@@ -1031,10 +1032,14 @@ def test_3d_similarity_of_the_present_rule_is_its_files():
     sim, ref = (columns(os.path.join(DOCS, "adaptivity", f"triaxial-{t}", "triaxial.csv")) for t in ("3e-4", "0"))
     share = columns(os.path.join(DOCS, "adaptivity", "triaxial-3e-4", "active_share.csv"))["active_share"]
     n = int(r["steps"])
-    assert sim["axial_stress"][0] == ref["axial_stress"][0] and share[0] == 1.0
+    assert sim["axial_stress"][0] == ref["axial_stress"][0] and share[0] == 1.0 and (share[1:] == share[1]).all()
     assert float(r["dem_work_ratio"]) == pytest.approx(sim["dem_steps_total"][:n].sum() / ref["dem_steps_total"][:n].sum(), abs=1e-4)
-    check_phrase(md, r"so far to (\d+) % \(", [100 * sim["axial_strain"][-1]], "adaptivity.md 3D")
     check_phrase(md, r"the first step is tolerance 0's own \((\S+) kPa in both\); after it (\d+) of the (\d+) points were tied",
                  [-ref["axial_stress"][0] / 1e3, round(128 * (1 - share[1])), 128], "adaptivity.md 3D")
-    check_phrase(md, r"the curve lies (\S+) % \(L2\) from tolerance 0's, for (\S+) % of its DEM steps",
-                 pct("l2") + pct("dem_work_ratio"), "adaptivity.md 3D")
+    k = int(np.argmax(-ref["axial_stress"]))
+    assert k == int(np.argmax(-sim["axial_stress"]))
+    phi = [np.array([friction_angle(a, l) for a, l in zip(c["axial_stress"], c["lateral_stress"])]) for c in (sim, ref)]
+    check_phrase(md, r"The peak is tolerance 0's \((\d+) kPa at (\S+) %, before the paths part\), the curve lies (\S+) % \(L2\) from "
+                     r"tolerance 0's and the mobilised friction angle (\S+)° \(RMS\) from it, for (\S+) % of the DEM steps",
+                 [-ref["axial_stress"][k] / 1e3, 100 * ref["axial_strain"][k]] + pct("l2") +
+                 [float(np.sqrt(np.mean((phi[0] - phi[1]) ** 2)))] + pct("dem_work_ratio"), "adaptivity.md 3D")
