@@ -19,6 +19,7 @@ footing's cost (make footing: docs/footing/timing.csv): footing.csv.
 """
 import argparse
 import csv
+import glob
 import json
 import os
 import subprocess
@@ -48,10 +49,9 @@ REDUCED_TOLERANCES = ("0", "twin", "3e-4", "1e-3", "3e-3", "1e-2")
 TWIN_K = 5.2e4
 TRIAXIAL_TOLERANCE = "3e-4"  # the paper-size case's that stayed nearest its spread
 FOOTING_TOLERANCES = ("twin", "3e-4", "1e-3")
-FOOTING_ORDER = ("0", "twin", "1e-4", "3e-4", "1e-3", "3e-3", "1e-2")
 FOOTING_TWIN_K = 1.01e5  # cases/footing_nq.toml's k + 1 %, as the coarse footing's spread run
 FOOTING_COLUMNS = ["tolerance", "files", "steps", "final_load", "wall_s", "dem_steps_total", "dem_work_ratio",
-                   "wall_ratio", "dem_over_coarse", "wall_over_coarse", "active_share_mean", "active_share_last", "transfers",
+                   "dem_over_coarse", "active_share_mean", "active_share_last", "transfers",
                    "newton_iterations", "carried_steps", "l2", "ultimate_kpa", "ultimate", "band_cells"]
 
 
@@ -131,6 +131,11 @@ def finished(case, tol, reduced=False):
     return None
 
 
+def segments_total(folder, key):
+    """A count over a run's segments (run_summary.json: the run and each resume), e.g. "transfers"."""
+    return sum(seg.get(key, 0) for seg in read_summary(folder)["segments"])
+
+
 def distances(folder, base, files):
     """A run against a base run (tolerance 0): cost, active share, and the curve's distances."""
     n = gauss_points(folder)
@@ -147,14 +152,11 @@ def distances(folder, base, files):
                                                              for i, x in enumerate(analysis.active_share(folder))])
     with open(os.path.join(ROOT, files, "active_share.csv")) as f:
         share = np.array([float(r["active_share"]) for r in csv.DictReader(f)])
-    with open(os.path.join(folder, "run_summary.json")) as f:
-        segments = json.load(f)["segments"]
     return {"files": files, "steps": len(curve[0]), "wall_s": round(rec["wall_time_s"]),
             "dem_steps_total": int(rec["dem_steps_total"]), "dem_passes_per_step": round(rec["dem_passes_per_step"], 3),
             "dem_work_ratio": round(float(np.sum(steps[:common]) / np.sum(ref_steps[:common])), 4),
             "active_share_mean": round(float(share.mean()), 4), "active_share_last": round(float(share[-1]), 4),
-            "transfers": sum(seg.get("transfers", 0) for seg in segments),
-            "moves": sum(seg.get("moves", 0) for seg in segments),
+            "transfers": segments_total(folder, "transfers"), "moves": segments_total(folder, "moves"),
             "newton_iterations_mean": round(rec["newton_iterations_mean"], 2), "carried_steps": rec["carried_steps"],
             "l2": round(err["l2"], 4), "peak": round(err["peak"], 4), "stress_at_end": round(s_end, 4)}
 
@@ -207,19 +209,18 @@ def triaxial(tol, compare_only=False, target=None):
 
 def footing_reference():
     """The refined footing at tolerance 0 to where it levelled off (docs/footing/summary.json's
-    surcharge_nq, its curve docs/footing/nq/load_settlement.csv) and the coarse footing's cost
-    (docs/footing/timing.csv, its committed run: wall time and DEM steps)."""
+    surcharge_nq, its curve and DEM steps from docs/footing/nq/load_settlement.csv) and the coarse
+    footing's DEM steps (docs/footing/timing.csv, its committed run)."""
     with open(os.path.join(ROOT, "docs", "footing", "summary.json")) as f:
         ref = json.load(f)["surcharge_nq"]
     with open(os.path.join(ROOT, "docs", "footing", "nq", "load_settlement.csv"), newline="") as f:
         rows = list(csv.DictReader(f))[:ref["steps"]]
     per_step = {"settlement_ratio": np.array([float(r["settlement_ratio"]) for r in rows]),
                 "bearing_pressure": np.array([1e3 * float(r["bearing_pressure_kpa"]) for r in rows]),
-                "dem_steps_total": np.array([int(r["dem_steps"]) for r in rows]),
-                "wall_time_s": np.array([float(r["wall_time_s"]) for r in rows])}
+                "dem_steps_total": np.array([int(r["dem_steps"]) for r in rows])}
     with open(os.path.join(ROOT, "docs", "footing", "timing.csv"), newline="") as f:
         coarse = next(r for r in csv.DictReader(f) if r["run"].startswith("runs/footing (committed"))
-    return ref, per_step, float(coarse["run_wall_s"]), int(coarse["dem_steps_accepted_steps"])
+    return ref, per_step, int(coarse["dem_steps_accepted_steps"])
 
 
 def footing_run(tol):
@@ -236,7 +237,7 @@ def footing_run(tol):
     s, _ = report.levelled_off(run, rec, rec["settlement_ratio"], rec["bearing_pressure"])
     s.update(run=out, dem_steps_total=int(np.sum(rec["dem_steps_total"][:s["steps"]])),
              active_share=[round(float(x), 4) for x in analysis.active_share(run)[:s["steps"]]],
-             transfers=sum(seg.get("transfers", 0) for seg in read_summary(run)["segments"]))
+             transfers=segments_total(run, "transfers"))
     with open(os.path.join(ROOT, files, "footing.json"), "w") as f:
         json.dump(s, f, indent=1)
 
@@ -244,7 +245,7 @@ def footing_run(tol):
 def footing_row(tol):
     """A row of footing.csv: the refined footing at a tolerance ("0": its committed run; others: the
     kept files of footing_run) to where it levelled off, against tolerance 0 and the coarse footing's cost."""
-    ref, ref_rec, coarse_wall, coarse_dem = footing_reference()
+    ref, ref_rec, coarse_dem = footing_reference()
     if tol == "0":
         files, rec = os.path.join("docs", "footing", "nq"), ref_rec
         s = dict(ref, dem_steps_total=int(ref_rec["dem_steps_total"].sum()), active_share=[1.0], transfers=0)
@@ -255,16 +256,15 @@ def footing_row(tol):
         rec = analysis.read_record(os.path.join(ROOT, files))
     curve = (np.asarray(rec["settlement_ratio"][:s["steps"]]), np.asarray(rec["bearing_pressure"][:s["steps"]]))
     common = min(s["steps"], ref["steps"])  # the steps both ran (to where the first levelled off)
-    ratio = {k: float(np.sum(rec[k][:common]) / np.sum(ref_rec[k][:common])) for k in ("dem_steps_total", "wall_time_s")}
+    work = float(np.sum(rec["dem_steps_total"][:common]) / np.sum(ref_rec["dem_steps_total"][:common]))
+    l2 = analysis.curve_errors((ref_rec["settlement_ratio"], ref_rec["bearing_pressure"]), curve)["l2"]
     share = np.array(s["active_share"])
     return {"tolerance": tol, "files": files, "steps": s["steps"], "final_load": round(s["final_load"], 4),
             "wall_s": round(s["wall_time_s"]), "dem_steps_total": s["dem_steps_total"],
-            "dem_work_ratio": round(ratio["dem_steps_total"], 4), "wall_ratio": round(ratio["wall_time_s"], 4),
-            "dem_over_coarse": round(s["dem_steps_total"] / coarse_dem, 4),
-            "wall_over_coarse": round(s["wall_time_s"] / coarse_wall, 4),
+            "dem_work_ratio": round(work, 4), "dem_over_coarse": round(s["dem_steps_total"] / coarse_dem, 4),
             "active_share_mean": round(float(share.mean()), 4), "active_share_last": round(float(share[-1]), 4),
             "transfers": s["transfers"], "newton_iterations": s["newton_iterations"], "carried_steps": s["carried_steps"],
-            "l2": round(analysis.curve_errors((ref_rec["settlement_ratio"], ref_rec["bearing_pressure"]), curve)["l2"], 4), "ultimate_kpa": round(s["ultimate"] / 1e3, 1),
+            "l2": round(l2, 4), "ultimate_kpa": round(s["ultimate"] / 1e3, 1),
             "ultimate": round(s["ultimate"] / ref["ultimate"] - 1, 4), "band_cells": s["band_cells"]}
 
 
@@ -330,8 +330,9 @@ def main(argv=None):
     if a.footing is not None:
         for tol in () if a.compare_only else a.footing:
             footing_run(tol)
-        rows = [footing_row(t) for t in FOOTING_ORDER
-                if t == "0" or os.path.isfile(os.path.join(ROOT, OUT, f"footing-{t}", "footing.json"))]
+        runs = [os.path.basename(os.path.dirname(f))[len("footing-"):]
+                for f in glob.glob(os.path.join(ROOT, OUT, "footing-*", "footing.json"))]
+        rows = [footing_row(t) for t in ["0"] + sorted(runs, key=lambda t: -1.0 if t == "twin" else float(t))]
         write_rows(os.path.join(OUT, "footing.csv"), rows, FOOTING_COLUMNS)
         chart()
         return

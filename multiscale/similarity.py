@@ -1,15 +1,15 @@
 """Which Gauss points share one DEM run (material.similarity; multiscale.adaptive.Similarity):
-a grid in the space of each point's strain and stress history, numpy only and O(n log n).
+a grid in the space of each point's strain, stress and strain-rate history, numpy only and O(n log n).
 
 A point's features are its accumulated strain (Mandel), its stress in strain units (a stress of
 its own |p0| counts as STRESS_SCALE of strain: dense sand under p0 gains about p0 of deviatoric
 stress over 1 % of axial strain before its peak) and its last step's strain increment, counted
 INCREMENT_SCALE times: two points whose states agree but which are strained at different rates
 would part by the tolerance within a few steps, and a copied packing would then start from a
-state its point never had. Points of one origin (the packing file they
-started from) whose features fall in one grid cell of COARSEN x the tolerance form a group, and
-its lowest-index point answers for it. A grid is no similarity matrix: it never compares pairs
-(no n^2 time or memory), and two points astride a cell boundary stay apart however close.
+state its point never had. Points of one origin (the packing file they started from) whose features
+fall in one grid cell of COARSEN x the tolerance form a group, and its lowest-index point answers
+for it. A grid is no similarity matrix: it never compares pairs (no n^2 time or memory), and two
+points astride a cell boundary stay apart however close.
 """
 import numpy as np
 

@@ -1009,7 +1009,8 @@ def test_adaptivity_findings_are_its_files():
                  "adaptivity.md")
     check_phrase(md, r"\(3·10⁻³: (\d+) % of the steps with (\S+) % of the points active\)",
                  [100 * float(r3["dem_work_ratio"]), 100 * float(r3["active_share_mean"])], "adaptivity.md")
-    check_phrase(md, r"\(first rule: smooth 3·10⁻⁴ (\S+) % of the steps at (\S+) ×, rough (\S+) % at (\S+) ×\)",
+    history = text("docs/history/adaptivity.md")
+    check_phrase(history, r"\(first rule: smooth 3·10⁻⁴ (\S+) % of the steps at (\S+) ×, rough (\S+) % at (\S+) ×\)",
                  [100 * float(first[("smooth", "3e-4")]["dem_work_ratio"]), float(first[("smooth", "3e-4")]["l2_over_spread"]),
                   100 * float(first[("rough", "3e-4")]["dem_work_ratio"]), float(first[("rough", "3e-4")]["l2_over_spread"])],
                  "adaptivity.md")
@@ -1017,7 +1018,7 @@ def test_adaptivity_findings_are_its_files():
     ref = columns(os.path.join(DOCS, "footing", "nq", "load_settlement.csv"))["bearing_pressure_kpa"] * 1e3
     tri = {t: columns(os.path.join(d, "triaxial.csv"))["axial_stress"] for t, d in (
         ("0", os.path.join(DOCS, "adaptivity", "triaxial-0")), ("3e-4", os.path.join(DOCS, "history", "adaptivity", "first_rule_triaxial-3e-4")))}
-    check_phrase(md, r"the footing's first two steps were (\d+) % and (\d+) % off, the 3D triaxial's second (\d+) % high",
+    check_phrase(history, r"the footing's first two steps were (\d+) % and (\d+) % off, the 3D triaxial's second (\d+) % high",
                  [100 * abs(old[0] / ref[0] - 1), 100 * abs(old[1] / ref[1] - 1), 100 * (tri["3e-4"][1] / tri["0"][1] - 1)],
                  "adaptivity.md")
 
