@@ -71,21 +71,22 @@ def fewest_moves(cost, parts):
     """Items to move between parts, [(item, from part, to part), ...], that make the largest part's
     cost REBALANCE_GAIN smaller, chosen greedily: each move takes from the dearest part to the
     cheapest the item whose cost is nearest half their gap (ties to the lower index: the same costs
-    give the same moves), until the dearest is within REBALANCE_GAIN of the mean. [] where no such
-    moves exist."""
+    give the same moves), until the dearest is within REBALANCE_GAIN of the mean. An item moves once
+    at most: an item whose cost equals the gap to rounding would otherwise pass back and forth
+    between two parts for ever. [] where no such moves exist."""
     cost = np.asarray(cost, dtype=float)
     load = np.array([cost[p].sum() for p in parts])
     if len(parts) < 2 or load.max() <= 0:
         return []
     held = [np.sort(np.asarray(p, dtype=np.int64)) for p in parts]
-    moves, before, fair = [], load.max(), (1 + REBALANCE_GAIN) * load.mean()
+    moves, moved, before, fair = [], [], load.max(), (1 + REBALANCE_GAIN) * load.mean()
     while True:
         hi, lo = int(np.argmax(load)), int(np.argmin(load))
         if load[hi] <= fair:  # balanced enough: a move more costs a transfer and gains little
             break
         gap = load[hi] - load[lo]
         c = cost[held[hi]]
-        fits = np.flatnonzero((c > 0) & (c < gap))
+        fits = np.flatnonzero((c > 0) & (c < gap) & ~np.isin(held[hi], moved))
         if not fits.size:
             break
         k = fits[np.argmin(np.abs(c[fits] - gap / 2))]  # the first of equals: the lowest index
@@ -95,6 +96,7 @@ def fewest_moves(cost, parts):
         load[hi] -= cost[i]
         load[lo] += cost[i]
         moves.append((i, hi, lo))
+        moved.append(i)
     return moves if load.max() < (1 - REBALANCE_GAIN) * before else []
 
 

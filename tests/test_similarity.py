@@ -2,6 +2,7 @@
 transfer between workers, and runs through the command line that are the same on one or two
 workers, resume bitwise and survive a killed worker, reactivate points and say which are active."""
 import os
+import signal
 
 import h5py
 import numpy as np
@@ -60,6 +61,17 @@ def test_fewest_moves_take_the_dearest_share_down_and_move_little():
     assert max(loads) < (1 - REBALANCE_GAIN) * 13 and len(moves) <= 2 and all(after)
     assert fewest_moves(np.ones(8), parts) == []  # balanced already
     assert fewest_moves(cost, parts) == moves  # the same costs, the same moves
+    # 1.6 against 1.3: their gap rounds to just above 0.3, so moving the 0.3 only swaps the two loads,
+    # and moving it back swaps them again; it moves once, nothing else fits, and no move pays
+    cost = np.array([0.3, 0.6, 0.7, 0.7, 0.6])
+    def stuck(*_):
+        raise TimeoutError("fewest_moves moves the same item back and forth")
+    signal.signal(signal.SIGALRM, stuck)  # a regression loops for ever: fail instead
+    signal.alarm(10)
+    try:
+        assert 1.6 - 1.3 > 0.3 and fewest_moves(cost, [np.array([0, 1, 2]), np.array([3, 4])]) == []
+    finally:
+        signal.alarm(0)
 
 
 def test_stress_counts_in_strain_units_of_the_initial_pressure_and_the_increment_weighted():
