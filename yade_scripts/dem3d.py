@@ -76,14 +76,19 @@ def stress_and_tangent():
 def contact_arrays():
     """Arrays of the real contacts: normal (m,3), branch (m,3), kn (m,), kt (m,), fn (m,),
     ft (m,3), tan_phi (m,): the Coulomb limit |ft| <= fn tan_phi."""
-    h = O.cell.hSize
+    h, bodies = O.cell.hSize, O.bodies
     rows = []
     for i in O.interactions:
         if not i.isReal:
             continue
-        d = O.bodies[i.id2].state.pos + h * Vector3(*i.cellDist) - O.bodies[i.id1].state.pos
+        # components by index: unpacking a YADE vector (*v) costs more than the rest of the loop
+        # (it runs until an IndexError), and this loop runs once a trial for each RVE
+        c = i.cellDist
+        d = bodies[i.id2].state.pos + h * Vector3(c[0], c[1], c[2]) - bodies[i.id1].state.pos
         n, p = i.geom.normal, i.phys
-        rows.append((*n, *d, p.kn, p.ks, p.normalForce.dot(n), *p.shearForce, p.tangensOfFrictionAngle))
+        f = p.shearForce
+        rows.append((n[0], n[1], n[2], d[0], d[1], d[2], p.kn, p.ks, p.normalForce.dot(n), f[0], f[1], f[2],
+                     p.tangensOfFrictionAngle))
     a = np.array(rows, dtype=float).reshape(len(rows), 13)
     return {"normal": a[:, 0:3], "branch": a[:, 3:6], "kn": a[:, 6], "kt": a[:, 7], "fn": a[:, 8],
             "ft": a[:, 9:12], "tan_phi": a[:, 12]}
