@@ -11,8 +11,8 @@ docs/adaptivity/<run>/active_share.csv (the share of active points per step) and
 docs/adaptivity/chart.png. --reduced: the sweep on the reduced cases (REDUCED), reduced.csv;
 --cost: the grid's time and memory at 512, 8192 and 100,000 points, similarity_cost.csv.
 --triaxial: the reduced 3D triaxial (cases/triaxial_rough.toml, 128 RVEs) at TRIAXIAL_TOLERANCE
-against its tolerance-0 run (make triaxial's runs/triaxial-rough, whose small files are kept in
-docs/adaptivity/triaxial-0/): triaxial.csv. --footing: the refined footing to its bearing capacity
+and its twin (k + 1 %) against its tolerance-0 run (make triaxial's runs/triaxial-rough, whose small
+files are kept in docs/adaptivity/triaxial-0/): triaxial.csv. --footing: the refined footing to its bearing capacity
 (cases/footing_nq.toml, 1299 RVEs) at FOOTING_TOLERANCES and a twin (k + 1 %) against its committed
 tolerance-0 run (make footing-nq: docs/footing/nq, docs/footing/summary.json) and the coarse
 footing's cost (make footing: docs/footing/timing.csv): footing.csv.
@@ -27,6 +27,7 @@ import sys
 
 import numpy as np
 
+from bench import triaxial_run
 from bench.common import ROOT, band_input, gauss_points, write_rows
 from multiscale import analysis, cases, report
 from multiscale.run import read_summary
@@ -48,6 +49,7 @@ REDUCED_TOLERANCES = ("0", "twin", "3e-4", "1e-3", "3e-3", "1e-2")
 # change with no physical meaning, larger than the paper's k + 1 % so that it moves every step's count
 TWIN_K = 5.2e4
 TRIAXIAL_TOLERANCE = "3e-4"  # the paper-size case's that stayed nearest its spread
+TRIAXIAL_TWIN_K = 1.01e5  # cases/triaxial_rough.toml's k + 1 %
 FOOTING_TOLERANCES = ("twin", "3e-4", "1e-3")
 FOOTING_TWIN_K = 1.01e5  # cases/footing_nq.toml's k + 1 %, as the coarse footing's spread run
 FOOTING_COLUMNS = ["tolerance", "files", "steps", "final_load", "wall_s", "dem_steps_total", "dem_work_ratio",
@@ -189,21 +191,36 @@ def compare_reduced(case):
 
 
 def triaxial(tol, compare_only=False, target=None):
-    """The reduced 3D triaxial at a tolerance (to target, the case's 10 % unless given: a resume may
-    take it further) against its tolerance-0 run: a row of triaxial.csv."""
+    """The reduced 3D triaxial at a tolerance ("twin": 0 at TRIAXIAL_TWIN_K; to target, the case's
+    10 % unless given: a resume may take it further) against its tolerance-0 run: a row of
+    triaxial.csv, with the mobilised friction angle's RMS distance from tolerance 0's."""
     base, files = os.path.join(OUT, "triaxial-0"), os.path.join(OUT, f"triaxial-{tol}")
     if os.path.isfile(os.path.join(ROOT, "runs", "triaxial-rough", "case.toml")):
         report.keep_run_files(os.path.join(ROOT, "runs", "triaxial-rough"), os.path.join(ROOT, base))
     out = os.path.join("runs", f"adaptivity-triaxial-{tol}")
     if not compare_only:
         cmd = [sys.executable, "-m", "multiscale", "run", "cases/triaxial_rough.toml", "--workers", "2",
-               "--set", f"material.similarity={tol}"] + (["--set", f"loading.target={target}"] if target else [])
+               "--set", f"material.dem_steps_per_strain={TRIAXIAL_TWIN_K}" if tol == "twin" else
+               f"material.similarity={tol}"] + (["--set", f"loading.target={target}"] if target else [])
         cmd += ["--resume", out] if os.path.isfile(os.path.join(ROOT, out, "case.toml")) else ["--out", out]
         subprocess.run(cmd, cwd=ROOT, check=True)
         report.keep_run_files(os.path.join(ROOT, out), os.path.join(ROOT, files))
     folder = out if os.path.isfile(os.path.join(ROOT, out, "gauss.h5")) else files
     row = {"case": "triaxial", "tolerance": tol, **distances(os.path.join(ROOT, folder), os.path.join(ROOT, base), files)}
     row["stress_at_10pc"] = row.pop("stress_at_end")
+    phi = [np.array([analysis.friction_angle(a, b) for a, b in zip(r["axial_stress"], r["lateral_stress"])])
+           for r in (analysis.read_record(os.path.join(ROOT, f)) for f in (folder, base))]
+    n = min(len(phi[0]), len(phi[1]))
+    row["phi_rms_deg"] = round(float(np.sqrt(np.mean((phi[0][:n] - phi[1][:n]) ** 2))), 3)
+    kept = os.path.join(ROOT, files, "localisation.json")  # at the last step, from the run's gauss.h5
+    if os.path.isfile(os.path.join(ROOT, folder, "gauss.h5")):
+        s = triaxial_run.summary(os.path.join(ROOT, folder))[0]
+        with open(kept, "w") as f:
+            json.dump({k: s[k] for k in ("localisation", "strain_share_middle_half")}, f, indent=1)
+    with open(kept) as f:
+        loc = json.load(f)
+    row["band_plane_deg"] = round(loc["localisation"]["plane_inclination_deg"], 1)
+    row["strain_share_middle_half"] = round(loc["strain_share_middle_half"], 3)
     return row
 
 
@@ -319,8 +336,9 @@ def main(argv=None):
     ap.add_argument("--cost", action="store_true", help="run nothing: time the grid at 512, 8192, 100000 points")
     ap.add_argument("--reduced", action="store_true", help="the reduced cases (2 x 4 elements, 100-disk RVEs, to 3 %%) "
                     f"at {', '.join(REDUCED_TOLERANCES)}: docs/adaptivity/reduced.csv")
-    ap.add_argument("--triaxial", action="store_true", help="the reduced 3D triaxial (128 RVEs) at "
-                    f"{TRIAXIAL_TOLERANCE} against its tolerance-0 run: docs/adaptivity/triaxial.csv")
+    ap.add_argument("--triaxial", nargs="*", metavar="TOL", help="the reduced 3D triaxial (128 RVEs) at each TOL "
+                    f"(the committed: {TRIAXIAL_TOLERANCE}, twin: k + 1 %%) against its tolerance-0 run, then "
+                    "docs/adaptivity/triaxial.csv from those there are")
     ap.add_argument("--target", type=float, help="with --triaxial: run it to this axial strain (a later call goes on)")
     ap.add_argument("--footing", nargs="*", metavar="TOL", help="the refined footing (1299 RVEs) at each TOL "
                     f"(the committed: {', '.join(FOOTING_TOLERANCES)}; twin: k + 1 %%), then docs/adaptivity/footing.csv "
@@ -336,8 +354,15 @@ def main(argv=None):
         write_rows(os.path.join(OUT, "footing.csv"), rows, FOOTING_COLUMNS)
         chart()
         return
-    if a.triaxial:
-        write_rows(os.path.join(OUT, "triaxial.csv"), [triaxial(TRIAXIAL_TOLERANCE, a.compare_only, a.target)])
+    if a.triaxial is not None:
+        for tol in () if a.compare_only else a.triaxial:
+            triaxial(tol, target=a.target)
+        rows = [triaxial(t, compare_only=True) for t in ("twin", TRIAXIAL_TOLERANCE)
+                if os.path.isdir(os.path.join(ROOT, OUT, f"triaxial-{t}"))]
+        twin = [r for r in rows if r["tolerance"] == "twin"]
+        for r in rows:
+            r["l2_over_spread"] = round(r["l2"] / twin[0]["l2"], 2) if twin else ""
+        write_rows(os.path.join(OUT, "triaxial.csv"), rows)
         return
     if a.cost:
         write_rows(os.path.join(OUT, "similarity_cost.csv"), similarity_cost() + similarity_cost(strain_size=6))

@@ -284,6 +284,9 @@ def efficiency(costs, rves, workers, fit, fem, per_message=1, dearer=1.0, seed=1
     from multiscale.workers import deal_by_cost
     wall = sum(i * max(x[p].sum() for p in deal_by_cost(x, workers)) for i, x in zip(iters, c))
     out["bound"] = (wall / len(iters), dem / (workers * wall))
+    # what holds the bound down: a worker's fair share of a step is less than one RVE's cost
+    out["active_per_worker"] = float((c > 0).sum(axis=1).mean() / workers)
+    out["steps_one_rve_over_share"] = int((c.max(axis=1) > c.sum(axis=1) / workers).sum())
     return out, iters.sum() * o / (out["balanced"][0] * len(iters))
 
 
@@ -329,7 +332,9 @@ def model(fit, fem, costs=None):
                      "efficiency_balanced_host_relay": round(relay["balanced"][1], 3),
                      f"efficiency_balanced_rve_x{DEARER:g}": round(dear["balanced"][1], 3)})
         if moved:
-            rows[-1].update(step_s_moved=round(e["moved"][0], 3), efficiency_moved=round(e["moved"][1], 3))
+            rows[-1].update(step_s_moved=round(e["moved"][0], 3), efficiency_moved=round(e["moved"][1], 3),
+                            active_rves_per_worker=round(e["active_per_worker"], 2),
+                            steps_one_rve_over_fair_share=e["steps_one_rve_over_share"])
         print("model", rows[-1], flush=True)
     return rows
 

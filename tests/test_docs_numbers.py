@@ -478,9 +478,16 @@ def test_adaptivity_tables_are_its_csv_files():
         check_row(md, f"{int(r['points']):,} points, {r['strain_size']} components".replace(",", " ", 1)
                   if int(r["points"]) >= 1000 else f"{r['points']} points, {r['strain_size']} components",
                   [float(r["seconds"])], [float(r["peak_mb"])], [float(r["n2_matrix_mb"])], where="cost")
+    efficiencies = ("efficiency_static", "efficiency_balanced", "efficiency_moved", "efficiency_bound")
     for r in read_csv(os.path.join(history, "first_rule_model_adaptivity-rough-1e-3.csv")):
-        check_row(text("docs/history/adaptivity.md"), f"{r['rves']} on {r['workers']}", *([100 * float(r[k])] for k in (
-            "efficiency_static", "efficiency_balanced", "efficiency_moved", "efficiency_bound")), where="scale")
+        check_row(text("docs/history/adaptivity.md"), f"{r['rves']} on {r['workers']}",
+                  *(pct(r, k) for k in efficiencies), where="scale")
+    shown_rows = {("512", "2"), ("512", "80"), ("8192", "80"), ("8192", "1000")}
+    for r in read_csv(os.path.join(DOCS, "scaling", "model_adaptivity-rough-1e-3.csv")):
+        if (r["rves"], r["workers"]) in shown_rows:
+            check_row(md, f"{r['rves']} on {r['workers']}", *(pct(r, k) for k in efficiencies),
+                      [float(r["active_rves_per_worker"])], [int(r["steps_one_rve_over_fair_share"])], where="scale")
+    check_phrase(md, r"leave (\d+) active a worker, and in (\d+) of the 100 steps", [3.96, 85], "scale")
 
 
 def test_triaxial_fem_scale_tables_are_the_benchs_file():
@@ -1026,16 +1033,22 @@ def test_adaptivity_findings_are_its_files():
 def test_3d_similarity_of_the_present_rule_is_its_files():
     from multiscale.analysis import friction_angle
     md = text("docs/adaptivity.md")
-    r = read_csv(os.path.join(DOCS, "adaptivity", "triaxial.csv"))[0]
+    rows = {r["tolerance"]: r for r in read_csv(os.path.join(DOCS, "adaptivity", "triaxial.csv"))}
+    for r in rows.values():
+        pct = lambda k: [100 * float(r[k])]  # noqa: E731
+        check_row(md, f"triaxial {r['tolerance']}", [int(r["steps"])], pct("dem_work_ratio"), pct("active_share_mean"),
+                  pct("active_share_last"), [int(r["transfers"])], pct("l2"),
+                  None if r["tolerance"] == "twin" else [float(r["l2_over_spread"])], [float(r["phi_rms_deg"])],
+                  pct("peak"), pct("stress_at_10pc"), where="adaptivity.md 3D")
+    r, twin = rows["3e-4"], rows["twin"]
+    assert float(r["l2_over_spread"]) == pytest.approx(float(r["l2"]) / float(twin["l2"]), abs=0.01)
     pct = lambda k: [100 * float(r[k])]  # noqa: E731
-    check_row(md, f"triaxial {r['tolerance']}", [int(r["steps"])], pct("dem_work_ratio"), pct("active_share_mean"),
-              pct("active_share_last"), [int(r["transfers"])], pct("l2"), pct("peak"), pct("stress_at_10pc"), where="adaptivity.md 3D")
     sim, ref = (columns(os.path.join(DOCS, "adaptivity", f"triaxial-{t}", "triaxial.csv")) for t in ("3e-4", "0"))
     share = columns(os.path.join(DOCS, "adaptivity", "triaxial-3e-4", "active_share.csv"))["active_share"]
     n = int(r["steps"])
     assert sim["axial_stress"][0] == ref["axial_stress"][0] and share[0] == 1.0 and (share[1:] == share[1]).all()
     assert float(r["dem_work_ratio"]) == pytest.approx(sim["dem_steps_total"][:n].sum() / ref["dem_steps_total"][:n].sum(), abs=1e-4)
-    check_phrase(md, r"the first step is tolerance 0's own \((\S+) kPa in both\); after it (\d+) of the (\d+) points were tied",
+    check_phrase(md, r"The first step is tolerance 0's own \((\S+) kPa in both\); after it (\d+) of the (\d+) points were tied",
                  [-ref["axial_stress"][0] / 1e3, round(128 * (1 - share[1])), 128], "adaptivity.md 3D")
     k = int(np.argmax(-ref["axial_stress"]))
     assert k == int(np.argmax(-sim["axial_stress"]))
@@ -1044,3 +1057,13 @@ def test_3d_similarity_of_the_present_rule_is_its_files():
                      r"tolerance 0's and the mobilised friction angle (\S+)° \(RMS\) from it, for (\S+) % of the DEM steps",
                  [-ref["axial_stress"][k] / 1e3, 100 * ref["axial_strain"][k]] + pct("l2") +
                  [float(np.sqrt(np.mean((phi[0] - phi[1]) ** 2)))] + pct("dem_work_ratio"), "adaptivity.md 3D")
+    assert float(r["phi_rms_deg"]) == pytest.approx(float(np.sqrt(np.mean((phi[0] - phi[1]) ** 2))), abs=1e-3)
+    check_phrase(md, r"from it, for \S+ % of the DEM steps: (\S+) × the spread, where the twin lies (\S+) % and (\S+)° from it",
+                 [float(r["l2_over_spread"]), 100 * float(twin["l2"]), float(twin["phi_rms_deg"])], "adaptivity.md 3D")
+    base = json.load(open(os.path.join(DOCS, "triaxial", "summary.json")))
+    check_phrase(md, r"(\d+) % of the strain in the middle half of the height in all three runs, the plane through the zone "
+                     r"at (\d+)° from the horizontal \(tolerance 0\), (\d+)° \(3·10⁻⁴\) and (\d+)° \(twin\)",
+                 [100 * base["strain_share_middle_half"], base["localisation"]["plane_inclination_deg"],
+                  float(r["band_plane_deg"]), float(twin["band_plane_deg"])], "adaptivity.md 3D")
+    shares = [base["strain_share_middle_half"]] + [float(x["strain_share_middle_half"]) for x in (r, twin)]
+    assert max(shares) - min(shares) < 0.005  # "80 % in all three"
