@@ -12,10 +12,10 @@ docs/adaptivity/chart.png. --reduced: the sweep on the reduced cases (REDUCED), 
 --cost: the grid's time and memory at 512, 8192 and 100,000 points, similarity_cost.csv.
 --triaxial: the reduced 3D triaxial (cases/triaxial_rough.toml, 128 RVEs) at TRIAXIAL_TOLERANCE
 and its twin (k + 1 %) against its tolerance-0 run (make triaxial's runs/triaxial-rough, whose small
-files are kept in docs/adaptivity/triaxial-0/): triaxial.csv. --footing: the refined footing to its bearing capacity
-(cases/footing_nq.toml, 1299 RVEs) at FOOTING_TOLERANCES and a twin (k + 1 %) against its committed
-tolerance-0 run (make footing-nq: docs/footing/nq, docs/footing/summary.json) and the coarse
-footing's cost (make footing: docs/footing/timing.csv): footing.csv.
+files are kept in docs/adaptivity/triaxial-0/): triaxial.csv. --footing: the refined footing to its
+bearing capacity (cases/footing_nq.toml, 1299 RVEs) at FOOTING_TOLERANCES and a twin (k + 1 %)
+against its committed tolerance-0 run (make footing-nq: docs/footing/nq, docs/footing/summary.json)
+and the coarse footing's cost (make footing: docs/footing/timing.csv): footing.csv.
 """
 import argparse
 import csv

@@ -64,14 +64,16 @@ def test_fewest_moves_take_the_dearest_share_down_and_move_little():
     # 1.6 against 1.3: their gap rounds to just above 0.3, so moving the 0.3 only swaps the two loads,
     # and moving it back swaps them again; it moves once, nothing else fits, and no move pays
     cost = np.array([0.3, 0.6, 0.7, 0.7, 0.6])
+
     def stuck(*_):
         raise TimeoutError("fewest_moves moves the same item back and forth")
-    signal.signal(signal.SIGALRM, stuck)  # a regression loops for ever: fail instead
+    before = signal.signal(signal.SIGALRM, stuck)  # a regression loops for ever: fail instead
     signal.alarm(10)
     try:
         assert 1.6 - 1.3 > 0.3 and fewest_moves(cost, [np.array([0, 1, 2]), np.array([3, 4])]) == []
     finally:
         signal.alarm(0)
+        signal.signal(signal.SIGALRM, before)
 
 
 def test_stress_counts_in_strain_units_of_the_initial_pressure_and_the_increment_weighted():
