@@ -107,8 +107,10 @@ def summary(run_dir):
     at10 = int(np.argmin(np.abs(x - 0.1)))
     with open(os.path.join(case.material.packing + ".json")) as f:
         spheres = json.load(f)["parameters"]["particles"]
+    active = analysis.active_share(run_dir)  # material.similarity's share of points with a DEM of their own
     return {"run": os.path.relpath(run_dir), "rves": n, "spheres_per_rve": spheres,
-            "dem_steps_per_strain": case.material.dem_steps_per_strain,
+            "dem_steps_per_strain": case.material.dem_steps_per_strain, "similarity": case.material.similarity,
+            "active_share_mean": float(active.mean()), "active_share_last": float(active[-1]),
             "final_axial_strain": float(x[-1]), "steps": int(len(x)),
             "peak_axial_stress": float(-rec["axial_stress"][peak]), "axial_strain_at_peak": float(x[peak]),
             "phi_peak_deg": float(phi[peak]),
