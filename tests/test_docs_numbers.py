@@ -1067,3 +1067,41 @@ def test_3d_similarity_of_the_present_rule_is_its_files():
                   float(r["band_plane_deg"]), float(twin["band_plane_deg"])], "adaptivity.md 3D")
     shares = [base["strain_share_middle_half"]] + [float(x["strain_share_middle_half"]) for x in (r, twin)]
     assert max(shares) - min(shares) < 0.005  # "80 % in all three"
+
+
+def test_finer_3d_run_so_far_is_its_summary():
+    md = text("docs/triaxial_rves.md")
+    folder = os.path.join(DOCS, "triaxial", "1024")
+    s = json.load(open(os.path.join(folder, "summary.json")))
+    rec = columns(os.path.join(folder, "curve.csv"))
+    assert s["rves"] == 1024 and s["similarity"] == 3e-4 and s["steps"] == len(rec["axial_strain"])
+    check_row(md, "reached so far", [100 * s["final_axial_strain"], s["steps"]], where="triaxial_rves.md 1024")
+    check_row(md, "its peak", [s["peak_axial_stress"] / 1e3, 100 * s["axial_strain_at_peak"], s["phi_peak_deg"]],
+              where="triaxial_rves.md 1024")
+    check_row(md, "at 6 %", [s["phi_at_end_deg"], 100 * s["volumetric_strain_at_end"]], where="triaxial_rves.md 1024")
+    check_row(md, "to 2 %, against the element test", [s["pre_peak_to_element_rms_deg"], s["pre_peak_to_element_max_deg"]],
+              where="triaxial_rves.md 1024")
+    check_row(md, "active share", [100 * s["active_share_mean"], 100 * s["active_share_last"], s["steps"]], where="triaxial_rves.md 1024")
+    check_row(md, "its cost", [s["passes_per_step"], s["newton_iterations_mean"], s["carried_steps"], s["cutbacks"],
+                               s["wall_time_s"] / 60, 2, s["projection"]["worker_seconds_per_rve_step"]],
+              where="triaxial_rves.md 1024")
+    loc = s["localisation"]
+    check_row(md, "its localisation", [loc["points"], *(1e3 * v for v in loc["spreads_m"]), 100 * s["strain_share_middle_half"],
+                                       s["points_middle_half"]], where="triaxial_rves.md 1024")
+    base = json.load(open(os.path.join(DOCS, "triaxial", "summary.json")))
+    check_phrase(md, r"Its peak is the 128-RVE run's to (\d+) % \((\S+) against (\S+) kPa, both at (\S+) %\)",
+                 [100 * abs(s["peak_axial_stress"] / base["peak_axial_stress"] - 1), s["peak_axial_stress"] / 1e3,
+                  base["peak_axial_stress"] / 1e3, 100 * s["axial_strain_at_peak"]], "triaxial_rves.md 1024")
+    assert s["axial_strain_at_peak"] == base["axial_strain_at_peak"]
+    check_phrase(md, r"its centroid at (\S+) of the height, the plane through it (\d+)° from the horizontal",
+                 [loc["centroid_z_over_h"], loc["plane_inclination_deg"]], "triaxial_rves.md 1024")
+    check_phrase(md, r"(\d+) points have lost their confinement", [s["loose_points_at_end"]], "triaxial_rves.md 1024")
+    w = rec["wall_time_s"]
+    check_phrase(md, r"(\d+) s a step on average from step 14, (\d+) s over the last ten", [w[13:].mean(), w[-10:].mean()],
+                 "triaxial_rves.md 1024")
+    p = s["projection"]
+    check_phrase(md, r"8,192 RVEs on 80 cores at (\S+) h \((\S+) h of it the serial FEM\)",
+                 [p["hours_100_steps"]["8192 RVEs on 80 cores"], p["serial_fem_hours_8192"]], "triaxial_rves.md 1024")
+    assert w[-10:].mean() > w.mean()  # "an underestimate: its last steps cost more than its mean"
+    check_phrase(md, r"the first took it to (\S+) % in (\d+) steps", [100 * s["final_axial_strain"], s["steps"]],
+                 "triaxial_rves.md 1024")
