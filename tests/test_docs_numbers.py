@@ -1081,7 +1081,8 @@ def test_finer_3d_run_so_far_is_its_summary():
     check_row(md, "at 6 %", [s["phi_at_end_deg"], 100 * s["volumetric_strain_at_end"]], where="triaxial_rves.md 1024")
     check_row(md, "to 2 %, against the element test", [s["pre_peak_to_element_rms_deg"], s["pre_peak_to_element_max_deg"]],
               where="triaxial_rves.md 1024")
-    check_row(md, "active share", [100 * s["active_share_mean"], 100 * s["active_share_last"], s["steps"]], where="triaxial_rves.md 1024")
+    check_row(md, "active share", [100 * s["active_share_mean"], 100 * s["active_share_last"], s["steps"]],
+              where="triaxial_rves.md 1024")
     check_row(md, "its cost", [s["passes_per_step"], s["newton_iterations_mean"], s["carried_steps"], s["cutbacks"],
                                s["wall_time_s"] / 60, 2, s["projection"]["worker_seconds_per_rve_step"]],
               where="triaxial_rves.md 1024")
