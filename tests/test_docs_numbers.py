@@ -1106,3 +1106,5 @@ def test_finer_3d_run_so_far_is_its_summary():
     assert w[-10:].mean() > w.mean()  # "an underestimate: its last steps cost more than its mean"
     check_phrase(md, r"the first took it to (\S+) % in (\d+) steps", [100 * s["final_axial_strain"], s["steps"]],
                  "triaxial_rves.md 1024")
+    check_phrase(text("docs/adaptivity.md"), r"(\S+) % of the point-steps active to (\d+) %, (\S+) % at \d+ %",
+                 [100 * s["active_share_mean"], 100 * s["final_axial_strain"], 100 * s["active_share_last"]], "adaptivity.md 1024")
