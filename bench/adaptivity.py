@@ -190,21 +190,24 @@ def compare_reduced(case):
     return rows
 
 
-def triaxial(tol, compare_only=False, target=None):
-    """The reduced 3D triaxial at a tolerance ("twin": 0 at TRIAXIAL_TWIN_K; to target, the case's
-    10 % unless given: a resume may take it further) against its tolerance-0 run: a row of
-    triaxial.csv, with the mobilised friction angle's RMS distance from tolerance 0's."""
-    base, files = os.path.join(OUT, "triaxial-0"), os.path.join(OUT, f"triaxial-{tol}")
-    if os.path.isfile(os.path.join(ROOT, "runs", "triaxial-rough", "case.toml")):
-        report.keep_run_files(os.path.join(ROOT, "runs", "triaxial-rough"), os.path.join(ROOT, base))
+def triaxial_run_or_resume(tol, target=None):
+    """Run (or continue) the reduced 3D triaxial at a tolerance ("twin": 0 at TRIAXIAL_TWIN_K) to
+    target (the case's 10 % unless given: a later call may take it further); keep its small files."""
     out = os.path.join("runs", f"adaptivity-triaxial-{tol}")
-    if not compare_only:
-        cmd = [sys.executable, "-m", "multiscale", "run", "cases/triaxial_rough.toml", "--workers", "2",
-               "--set", f"material.dem_steps_per_strain={TRIAXIAL_TWIN_K}" if tol == "twin" else
-               f"material.similarity={tol}"] + (["--set", f"loading.target={target}"] if target else [])
-        cmd += ["--resume", out] if os.path.isfile(os.path.join(ROOT, out, "case.toml")) else ["--out", out]
-        subprocess.run(cmd, cwd=ROOT, check=True)
-        report.keep_run_files(os.path.join(ROOT, out), os.path.join(ROOT, files))
+    cmd = [sys.executable, "-m", "multiscale", "run", "cases/triaxial_rough.toml", "--workers", "2",
+           "--set", f"material.dem_steps_per_strain={TRIAXIAL_TWIN_K}" if tol == "twin" else
+           f"material.similarity={tol}"] + (["--set", f"loading.target={target}"] if target else [])
+    cmd += ["--resume", out] if os.path.isfile(os.path.join(ROOT, out, "case.toml")) else ["--out", out]
+    subprocess.run(cmd, cwd=ROOT, check=True)
+    report.keep_run_files(os.path.join(ROOT, out), os.path.join(ROOT, OUT, f"triaxial-{tol}"))
+
+
+def triaxial_row(tol):
+    """A row of triaxial.csv: the reduced 3D triaxial at a tolerance (its run folder where it is here,
+    else its kept files) against its tolerance-0 run, with the mobilised friction angle's RMS distance
+    from tolerance 0's and the localisation at the last step."""
+    base, files = os.path.join(OUT, "triaxial-0"), os.path.join(OUT, f"triaxial-{tol}")
+    out = os.path.join("runs", f"adaptivity-triaxial-{tol}")
     folder = out if os.path.isfile(os.path.join(ROOT, out, "gauss.h5")) else files
     row = {"case": "triaxial", "tolerance": tol, **distances(os.path.join(ROOT, folder), os.path.join(ROOT, base), files)}
     row["stress_at_10pc"] = row.pop("stress_at_end")
@@ -356,9 +359,10 @@ def main(argv=None):
         return
     if a.triaxial is not None:
         for tol in () if a.compare_only else a.triaxial:
-            triaxial(tol, target=a.target)
-        rows = [triaxial(t, compare_only=True) for t in ("twin", TRIAXIAL_TOLERANCE)
-                if os.path.isdir(os.path.join(ROOT, OUT, f"triaxial-{t}"))]
+            triaxial_run_or_resume(tol, a.target)
+        if os.path.isfile(os.path.join(ROOT, "runs", "triaxial-rough", "case.toml")):  # tolerance 0: make triaxial's
+            report.keep_run_files(os.path.join(ROOT, "runs", "triaxial-rough"), os.path.join(ROOT, OUT, "triaxial-0"))
+        rows = [triaxial_row(t) for t in ("twin", TRIAXIAL_TOLERANCE) if os.path.isdir(os.path.join(ROOT, OUT, f"triaxial-{t}"))]
         twin = [r for r in rows if r["tolerance"] == "twin"]
         for r in rows:
             r["l2_over_spread"] = round(r["l2"] / twin[0]["l2"], 2) if twin else ""
